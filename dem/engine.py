@@ -187,6 +187,15 @@ class DEM:
         self.rebuilds += 1
 
     # ---------------------------------------------------------------- time step
+    # Hooks of the time loop that an MPI subdomain (decomposition.DistributedDEM) replaces: the rebuild
+    # decision (there: the largest displacement over all ranks) and the per-step ghost refresh (there:
+    # the halo exchange with the neighbouring ranks, then the periodic images).
+    def _must_rebuild(self, dmax2) -> bool:
+        return dmax2 > 0.25 * self.skin * self.skin
+
+    def _update_ghosts(self):
+        nk.update_ghosts(self._x, self._v, self._omega, self.n, self.ng, self._src, self._shift)
+
     def _external(self):
         """(f_ext, t_ext, has_ext) as the kernels take them."""
         if self._f_ext is None:
@@ -230,7 +239,6 @@ class DEM:
             return
         if self.threads > 1:
             numba.set_num_threads(self.threads)
-        n = self.n
         c = self.contact
         tm = self.timers
         state = self._integration_state()
@@ -238,14 +246,15 @@ class DEM:
         dmax2 = ik.initial_integrate(*state)
         tm["integrate"] += time.perf_counter() - t0
         for s in range(nsteps):
+            rebuild = self._must_rebuild(dmax2)
             t1 = time.perf_counter()
-            if dmax2 > 0.25 * self.skin * self.skin:
+            if rebuild:
                 self._rebuild()
                 state = self._integration_state()  # rows may have been reallocated for more ghosts
                 t2 = time.perf_counter()
                 tm["neighbor"] += t2 - t1
             else:
-                nk.update_ghosts(self._x, self._v, self._omega, n, self.ng, self._src, self._shift)
+                self._update_ghosts()
                 t2 = time.perf_counter()
                 tm["ghosts"] += t2 - t1
             self._compute_forces()
@@ -261,7 +270,7 @@ class DEM:
             elif s < nsteps - 1:
                 dmax2 = ik.final_then_initial(*state)
             else:
-                ik.final_integrate(n, self.dt, self._v, self._omega, self.f, self.tq, self._inv_mass,
+                ik.final_integrate(self.n, self.dt, self._v, self._omega, self.f, self.tq, self._inv_mass,
                                    self._radius, self._frozen, self._v_half, self._w_half, self.predict_velocity)
             t5 = time.perf_counter()
             tm["force"] += t3 - t2
@@ -269,6 +278,50 @@ class DEM:
             tm["integrate"] += t5 - t4
             self.time += self.dt
             self.nsteps += 1
+
+    # ---------------------------------------------------------------- checkpoint
+    # What the next step reads or carries over: rows (owned and ghost), the pending forces of the last
+    # step (the next run's first half kick), external loads, the Verlet list with its reference
+    # positions, ghost map and contact history, wall candidates, and the counters. Everything else (box,
+    # contact law, walls, dt, skin, gravity, masses) comes from the constructor's arguments.
+    STATE_ARRAYS = ("_x", "_v", "_omega", "_radius", "_inv_mass", "_frozen", "_ids", "f", "tq", "_f_ext",
+                    "_t_ext", "_x_build", "_v_half", "_w_half", "_wall_shear", "_src", "_shift", "_start",
+                    "_nbr", "_shear", "_wall_start", "_wall_items")
+    STATE_SCALARS = ("n", "ng", "_cap", "time", "nsteps", "rebuilds", "threads")
+
+    def get_state(self) -> dict:
+        """Copies of everything :meth:`set_state` needs to continue this engine exactly (name -> array,
+        scalar, or None for external loads never used) plus the phase timers."""
+        out = {}
+        for name in self.STATE_ARRAYS:
+            arr = getattr(self, name)
+            out[name] = None if arr is None else arr.copy()
+        out.update({name: getattr(self, name) for name in self.STATE_SCALARS})
+        out["timers"] = dict(self.timers)
+        return out
+
+    def set_state(self, state: dict) -> None:
+        """Continue from ``get_state()`` of an engine built from the same particles, box, contact law and
+        walls (dt and threads may differ). The Verlet list, ghosts, contact history and the pending force
+        are taken as saved, so the list is rebuilt at the same steps as in the saved run and, with the
+        same dt and threads, the steps that follow are identical bit for bit."""
+        n = int(state["n"])
+        if n != self.n or not np.array_equal(state["_radius"][:n], self._radius[:n]):
+            raise ValueError(f"DEM.set_state: the saved engine has {n} particles of other radii than this "
+                             f"one ({self.n}); build the engine from the same scene")
+        for name in self.STATE_ARRAYS:
+            arr = state[name]
+            setattr(self, name, None if arr is None else np.array(arr))
+        self.ng, self._cap, self.nsteps, self.rebuilds = (int(state[k]) for k in ("ng", "_cap", "nsteps",
+                                                                                   "rebuilds"))
+        self.time = float(state["time"])
+        self.timers.update(state.get("timers", {}))
+        # per-thread scratch and row bounds follow from the list and this engine's thread count
+        self._fbuf = np.zeros((max(self.threads - 1, 0), n, 3))
+        self._tbuf = np.zeros((max(self.threads - 1, 0), n, 3))
+        self._rowbuf = np.empty((self.threads, int(np.diff(self._start).max()) if n else 0), np.int64)
+        self._bounds = np.searchsorted(self._start, np.linspace(0, self._nbr.shape[0], self.threads + 1))
+        self._bounds[0], self._bounds[-1] = 0, n
 
     # ---------------------------------------------------------------- views and measurements
     x = property(lambda self: self._x[: self.n], doc="positions [m] (N, 3)")

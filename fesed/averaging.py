@@ -240,6 +240,10 @@ class Averager:
         self.timings = {"deposit": 0.0, "smooth": 0.0}
         self.iterations = 0
         self.n_capped = 0
+        self.eps_s_peak = None
+        # a communicator over which the deposits are summed when every rank holds the whole (replicated)
+        # mesh and its own particles: the MPI-parallel DEM with the 1DV column (set by the coupling)
+        self.particle_comm = None
         self._build_operators()
         names = ("eps_s", "eps_f", "eps_s_U_s", "U_s", "f_p_density", "F_fp")
         self.eps_s, self.eps_f, self.flux, self.U_s, self.force, self.source = (
@@ -318,6 +322,9 @@ class Averager:
             _deposit_cell(cells, w, self.n_owned_cells, self._cell_w, sd.dofs, b)
         inside = (cells >= 0) & (cells < self.n_owned_cells)
         totals = self.comm.allreduce(np.ascontiguousarray(w[inside].T).sum(axis=1), op=MPI.SUM)  # pairwise
+        if self.particle_comm is not None:  # replicated mesh: every rank adds the other ranks' particles
+            self.particle_comm.Allreduce(MPI.IN_PLACE, b, op=MPI.SUM)
+            totals = self.particle_comm.allreduce(totals, op=MPI.SUM)
         _fold(b, self._slaves, self._offsets, self._masters, self._coeffs)
         b = self._sum_ghosts(b)
         self.timings["deposit"] += time.perf_counter() - t0
@@ -499,6 +506,8 @@ class Averager:
         cap = self.params.cap
         over = (eps > cap) & ~self._is_slave
         self.n_capped = int(self.comm.allreduce(int(np.count_nonzero(over)), op=MPI.SUM))
+        # (uncapped value, local dof) of this rank's largest eps_s where any was capped (fesed.stability)
+        self.eps_s_peak = (float(eps[np.argmax(eps)]), int(np.argmax(eps))) if over.any() else None
         removed = self.comm.allreduce(float(self.m[over] @ (eps[over] - cap)), op=MPI.SUM)
         self._store(self.eps_s, np.minimum(eps, cap)[:, None])
         self.eps_f.x.array[:] = 1.0 - self.eps_s.x.array

@@ -1,9 +1,11 @@
 """The ``fesed`` command: run, check and list scenes.
 
-    fesed run [SCENE] [--out DIR] [--overwrite] [--set key=value ...]
+    fesed run [SCENE] [--out DIR] [--overwrite] [--set key=value ...] [--checkpoint-every T]
+    fesed run --restart DIR [--set run.t_end=...] [--checkpoint-every T]
     fesed check SCENE [--set key=value ...]
     fesed scenes
     fesed schema
+    fesed report RUN_DIR
 
 SCENE is a built-in scene name (see ``fesed scenes``) or a path to a .toml file. DEM-only scenes run in
 :mod:`fesed.dem_scene`, fluid-only scenes (a ``[fluid]`` table, no particles) in :mod:`fesed.fluid_scene`,
@@ -16,15 +18,22 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 from fesed import __version__
+from fesed.active_terms import active_terms, format_active_terms
+from fesed.checkpoint import (CheckpointError, check_restart, latest_checkpoint, preserve_previous_outputs,
+                              read_checkpoint)
 from fesed.dem_scene import OutputDirError, run_dem_scene
 from fesed.scene import builtin_scenes, load_scene, read_raw, schema_fields
 from fesed.scene_checks import _fluid_dt, derive, derive_fluid, fluid_config
-from fesed.schema import SceneError, choices_text, conditional_text, default_text, is_table_array, type_text
+from fesed.schema import (Interval, SceneError, choices_text, conditional_text, default_text, is_table_array,
+                          out_of_range, type_text)
+from fesed import parallel
 from fesed.summary import format_check, format_summary
 
 EXIT_OK, EXIT_INVALID, EXIT_BLOW_UP, EXIT_INTERRUPTED = 0, 2, 3, 130
@@ -70,6 +79,11 @@ def _check_writable(path: Path) -> None:
         raise OutputDirError(f"output folder {path} cannot be created: {existing} is not a folder")
     if not os.access(existing, os.W_OK | os.X_OK):
         raise OutputDirError(f"output folder {path} is not writable ({existing} does not allow writing)")
+    try:  # permissions aside (root, read-only mounts, /sys): try it, with a file that vanishes at once
+        tempfile.TemporaryFile(dir=existing).close()
+    except OSError as e:
+        raise OutputDirError(f"output folder {path} is not writable ({existing}: {e.strerror or e})") \
+            from None
 
 
 def _error(message: object) -> int:
@@ -77,13 +91,84 @@ def _error(message: object) -> int:
     return EXIT_INVALID
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    """Validate, choose the output folder, then run and summarise."""
+def _run_dt(scene) -> float:
+    """The step a run counts (and checkpoints) in: the DEM's, or the fluid's in fluid and coupled runs [s]."""
+    return scene.dem.dt if scene.kind == "dem" else _fluid_dt(fluid_config(scene.fluid))
+
+
+def checkpoint_interval(text: str | None, scene) -> float | None:
+    """``--checkpoint-every`` as seconds of simulated time (None: no checkpoints); SceneError if it is not a
+    finite number of at least one time step, or the scene's fluid mode has no checkpoints."""
+    if text is None:
+        return None
     try:
-        scene = load_scene(args.scene, args.overrides)
-        out_dir = choose_out_dir(scene.name, args.out, args.overwrite)
-    except (SceneError, OutputDirError) as e:
+        every = float(text)
+    except ValueError:
+        raise SceneError(f"--checkpoint-every = {text!r} is not a number: give the interval in simulated "
+                         f"seconds (units: s), e.g. --checkpoint-every 0.01") from None
+    dt = _run_dt(scene)
+    if not math.isfinite(every) or every < dt * (1 - 1e-9):
+        raise SceneError(out_of_range("--checkpoint-every", every, Interval(dt), "s",
+                                      "at least one time step of the run"))
+    if scene.fluid is not None and scene.fluid.mode != "column":
+        raise SceneError(f"--checkpoint-every = {text}: checkpoints are written for DEM runs and the 1DV "
+                         f"column, not yet for fluid.mode = {scene.fluid.mode!r}")
+    return every
+
+
+def _prepare_restart(args: argparse.Namespace):
+    """(scene, folder, checkpoint, interval) of ``--restart DIR``, everything checked before anything is
+    written; SceneError / CheckpointError / OutputDirError naming the problem."""
+    run_dir = Path(args.restart)
+    if args.scene is not None:
+        raise SceneError(f"SCENE = {args.scene!r} with --restart {run_dir}: give one of them (a restart "
+                         f"reads {run_dir / 'scene.toml'})")
+    if args.out is not None:
+        raise SceneError(f"--out = {args.out!r} with --restart {run_dir}: a restart continues in its own "
+                         f"folder; leave --out out")
+    if not run_dir.is_dir():
+        raise CheckpointError(f"--restart = {str(run_dir)!r}: no such folder")
+    last = latest_checkpoint(run_dir)
+    if last is None:
+        raise CheckpointError(f"--restart = {str(run_dir)!r}: the folder has no checkpoint (looked for "
+                              f"{run_dir / 'checkpoints'}/ckpt-NNNNNN/); runs write them with "
+                              f"--checkpoint-every T")
+    restart = read_checkpoint(last)
+    scene = load_scene(run_dir / "scene.toml", args.overrides)
+    text = args.checkpoint_every
+    if text is None:  # go on at the checkpointed run's interval
+        text = repr(restart.meta["checkpoint_every"])
+    every = checkpoint_interval(text, scene)
+    errs = check_restart(restart, scene)
+    if errs:
+        raise SceneError(errs, f"--restart {run_dir}")
+    _check_writable(run_dir)
+    return scene, run_dir, restart, every
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Validate, choose the output folder (or read the checkpoint to restart from), then run and
+    summarise."""
+    restart = None
+    try:
+        if args.restart is not None:
+            scene, out_dir, restart, every = _prepare_restart(args)
+        else:
+            scene = load_scene(args.scene or DEFAULT_SCENE, args.overrides)
+            every = checkpoint_interval(args.checkpoint_every, scene)
+            # under mpirun rank 0 chooses (runs/<name>-k must be the same folder on every rank)
+            out_dir = parallel.on_root(parallel.world(), choose_out_dir, scene.name, args.out, args.overwrite)
+    except (SceneError, OutputDirError, CheckpointError) as e:
         return _error(e)
+    args.ck = {"checkpoint_every": every, "restart": restart}
+    print("fesed: " + format_active_terms(active_terms(scene)), flush=True)
+    if restart is not None:
+        kept = preserve_previous_outputs(out_dir, len(restart.meta.get("restarts", [])) + 1)
+        print(f"fesed: restarting {scene.name} from {restart.path} (t = {restart.meta['time']:.6g} s, step "
+              f"{restart.meta['step']})" + (f"; previous {', '.join(kept)} kept" if kept else ""), flush=True)
+    if parallel.world() is not None and scene.kind != "dem":
+        return _error(f"scene {scene.name!r} ({scene.kind}): several MPI ranks run DEM-only scenes so far; "
+                      f"run it without mpirun")
     if scene.kind == "fluid":
         return _run_fluid(scene, out_dir, args)
     if scene.kind == "coupled":
@@ -96,7 +181,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"dt = {scene.dem.dt:.4g} s = t_c/{1 / derived.dt_over_tc:.1f}, output in {out_dir}"
     )
     try:
-        summary = run_dem_scene(scene, out_dir, progress=not args.no_progress)
+        summary = run_dem_scene(scene, out_dir, progress=not args.no_progress, **args.ck)
     except OutputDirError as e:
         return _error(e)
     return _exit_status(summary, format_summary(summary))
@@ -110,6 +195,10 @@ def _exit_status(summary: dict, text: str) -> int:
     if summary["status"] in ("blow-up", "solver-failure"):
         print(f"fesed: error: {failure['message']}", file=sys.stderr)
         return EXIT_BLOW_UP
+    ck = summary.get("checkpoints") or {}
+    if summary["status"] == "interrupted" and ck.get("last"):
+        print(f"fesed: interrupted at t = {summary['time_reached']:.6g} s; checkpoint {ck['last']}; continue "
+              f"with: {ck['restart_command']}", file=sys.stderr)
     return EXIT_INTERRUPTED if summary["status"] == "interrupted" else EXIT_OK
 
 
@@ -122,7 +211,7 @@ def _run_fluid(scene, out_dir: Path, args: argparse.Namespace) -> int:
         print(f"fesed: warning: {warning}", file=sys.stderr)
     print(format_fluid_start(scene, derived, out_dir), flush=True)
     try:
-        summary = run_fluid_scene(scene, out_dir, progress=not args.no_progress)
+        summary = run_fluid_scene(scene, out_dir, progress=not args.no_progress, **args.ck)
     except OutputDirError as e:
         return _error(e)
     return _exit_status(summary, format_fluid_summary(summary))
@@ -144,13 +233,25 @@ def _run_coupled(scene, out_dir: Path, args: argparse.Namespace) -> int:
         flush=True,
     )
     try:
-        summary = run_coupled_scene(scene, out_dir, progress=not args.no_progress)
+        summary = run_coupled_scene(scene, out_dir, progress=not args.no_progress, **args.ck)
     except OutputDirError as e:
         return _error(e)
     except Exception as e:  # the fluid solver or the coupling failed; summary.json records it
-        print(f"fesed: error: coupled run failed: {type(e).__name__}: {e}", file=sys.stderr)
+        print(f"fesed: error: coupled run failed: {type(e).__name__}: {e}{_restart_hint(out_dir)}",
+              file=sys.stderr)
         return EXIT_BLOW_UP
     return _exit_status(summary, format_coupled_summary(summary))
+
+
+def _restart_hint(out_dir: Path) -> str:
+    """"; <how to go on with a smaller step>" from a failed run's summary.json, or ""."""
+    import json
+
+    try:
+        hint = json.loads((out_dir / "summary.json").read_text()).get("restart")
+    except (OSError, ValueError):
+        return ""
+    return f"; {hint}" if hint else ""
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -205,6 +306,18 @@ def cmd_schema(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    """Write RUN_DIR/report.md, the sheet-flow validation report (fesed.report); exit 2 without outputs."""
+    from fesed.report import ReportError, write_report
+
+    try:
+        path = write_report(args.run_dir)
+    except ReportError as e:
+        return _error(e)
+    print(f"fesed: report written to {path}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="fesed", description="CFD-DEM sediment transport: run and check scenes."
@@ -225,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "scene",
         nargs="?",
-        default=DEFAULT_SCENE,
+        default=None,
         help=f"built-in name or .toml path (default {DEFAULT_SCENE})",
     )
     run.add_argument(
@@ -236,6 +349,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--set", **overrides)
     run.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    run.add_argument(
+        "--checkpoint-every", metavar="T", default=None,
+        help="write a checkpoint (the complete state, atomically) every T seconds of simulated time, at the "
+        "end and on Ctrl-C, into OUT/checkpoints/ (DEM runs and the 1DV column)",
+    )
+    run.add_argument(
+        "--restart", metavar="DIR", default=None,
+        help="continue the run in DIR from its last checkpoint (scene from DIR/scene.toml; --set may change "
+        "run.t_end, the time steps and output switches, not the physics)",
+    )
     run.set_defaults(func=cmd_run)
 
     check = sub.add_parser("check", help="validate a scene and print its resolved essentials")
@@ -247,12 +370,20 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("schema", help="list every scene key with units and allowed range").set_defaults(
         func=cmd_schema
     )
+    report = sub.add_parser(
+        "report", help="write RUN_DIR/report.md: a sheet-flow run against the paper",
+        description="Write RUN_DIR/report.md from a sheet-flow run's saved files: figures 2-9 and a table "
+        "against the paper (net transport rate, transport peak and trough, PDF peaks, coordination number).",
+    )
+    report.add_argument("run_dir", metavar="RUN_DIR", help="output folder of a sheet-flow run")
+    report.set_defaults(func=cmd_report)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``fesed`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
+    comm = _mpi_setup()
     try:
         return args.func(args)
     except KeyboardInterrupt:
@@ -260,6 +391,27 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `fesed schema | head`: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
+    except Exception:
+        if comm is None:
+            raise
+        # one rank failed: the others may wait in a collective forever; stop them all
+        import traceback
+
+        traceback.print_exc(file=sys.__stderr__)
+        comm.Abort(1)
+        raise
+
+
+def _mpi_setup():
+    """Under mpirun with several ranks: COMM_WORLD, with the output (and warnings) of ranks > 0 silenced
+    (rank 0 prints; a failing rank still prints its traceback); None otherwise."""
+    comm = parallel.world()
+    if comm is not None and comm.Get_rank() > 0:
+        import warnings
+
+        sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 - for the life of the process
+        warnings.simplefilter("ignore")
+    return comm
 
 
 if __name__ == "__main__":

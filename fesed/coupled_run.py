@@ -18,6 +18,15 @@ writes ``settling.png`` (its velocity against time, the drag law's terminal velo
 the same law, :func:`fesed.plots.plot_settling`) and a bed ``bed.png`` (eps_s profiles at a few output times
 and the pressure-drop / buoyant-weight history, :func:`fesed.plots.plot_bed`); ``summary.json`` names it
 in ``plot`` (null when none; a plotting failure is a warning, never a failed run).
+
+Sheet flow (a scene with ``[particles.bed]``, :mod:`fesed.sheetflow_run`): the settled bed is built or
+loaded from its cache before the simulation (timer ``bed``) and becomes the DEM's particles (frozen grains
+included); with the wave forcing and ``[sheetflow]`` the ``SheetFlowRecorder`` of
+:mod:`fesed.sheetflow_output` is called after every coupling step. ``summary.json`` then adds ``bed``,
+``grains`` (conservation and top-layer velocity checks), ``sheetflow_history`` (per chunk: top-layer mean x
+velocity, column top velocity and eq. 12) and the recorder's ``transport``, ``sheetflow`` and ``plots``;
+the fluidized-bed measurement and ``bed.png`` are left out. ``run.t_end`` is an absolute time (a column
+with ``t0`` > 0 runs from t0 to t_end).
 """
 
 from __future__ import annotations
@@ -30,13 +39,16 @@ from pathlib import Path
 
 import numpy as np
 
-from fesed import __version__
+from fesed import __version__, stability
+from fesed.active_terms import active_terms
+from fesed.checkpoint import Checkpointer, Restart, instability_advice, random_state, set_random_state
 from fesed.dem_scene import (_timed, blow_up_report, build_dem, find_blow_up, prepare_out_dir,
                              write_snapshot)
 from fesed.progress import Progress
 from fesed.run_control import execute
 from fesed.scene import Scene
 from fesed.scene_checks import derive, fluid_config
+from fesed.sheetflow_run import SheetFlowRun, is_sheetflow
 from fesed.summary import write_summary
 from fesed.vtk_output import ParticleSeries
 
@@ -71,15 +83,17 @@ def coupling_config(scene: Scene):
     return CouplingConfig(forces=forces, averaging=avg, threads=c.threads, implicit_drag=c.implicit_drag)
 
 
-def build_simulation(scene: Scene):
+def build_simulation(scene: Scene, particles: dict | None = None, comm=None):
     """The ``CoupledSimulation`` of a coupled scene: 1DV column (``ColumnFluid``) or VANS channel
-    (``ChannelFluid``, as :func:`fesed.coupled_scene.channel_simulation` builds it)."""
+    (``ChannelFluid``, as :func:`fesed.coupled_scene.channel_simulation` builds it). ``particles``: the
+    initial particle arrays (as :func:`fesed.dem_scene.initial_particles`; None: the scene's). ``comm``: an
+    mpi4py communicator of several ranks for a slab-decomposed DEM (the 1DV column only; fesed.coupling)."""
     from fesed.coupling import ChannelFluid, ColumnFluid, CoupledSimulation
 
     cfg = fluid_config(scene.fluid)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="DEM time step")
-        dem = build_dem(scene)
+        dem = build_dem(scene, particles=particles, comm=comm)
     dom = scene.domain
     if scene.fluid.mode == "column":
         from fesed.column import ColumnSolver
@@ -111,27 +125,37 @@ def _profile(func) -> tuple[np.ndarray, np.ndarray]:
 def _fluid_velocity(fluid):
     return fluid.solver.u
 
-def run_coupled_scene(scene: Scene, out_dir: str | Path, progress: bool = True) -> dict:
+def run_coupled_scene(scene: Scene, out_dir: str | Path, progress: bool = True, *,
+                      checkpoint_every: float | None = None, restart: Restart | None = None) -> dict:
     """Run a coupled scene with snapshots and a summary in ``out_dir`` (created); returns the summary.
 
     ``status``: "ok", "blow-up" (NaN/Inf or a speed above dem.max_speed), "interrupted" or "error" (the
-    solver raised; re-raised once the summary is written).
+    solver raised; re-raised once the summary is written). ``checkpoint_every`` [s] and ``restart``: as
+    :func:`fesed.dem_scene.run_dem_scene` (checkpoints at coupling steps).
     """
-    return execute(CoupledRun(scene, Path(out_dir), progress=progress))
+    return execute(CoupledRun(scene, Path(out_dir), progress=progress, checkpoint_every=checkpoint_every,
+                              restart=restart))
 
 
 class CoupledRun:
     """One coupled run: the simulation, the snapshot series, profiles, bed samples and timers."""
 
-    def __init__(self, scene: Scene, out_dir: Path, *, progress: bool = True):
+    def __init__(self, scene: Scene, out_dir: Path, *, progress: bool = True,
+                 checkpoint_every: float | None = None, restart: Restart | None = None):
         self._wall0 = time.perf_counter()
         self.scene, self.out_dir = scene, out_dir
         self.derived = derive(scene)
         self.timers = dict.fromkeys(["setup", "output", "checks", "measure"], 0.0)
         self.status, self.blow_up, self.error, self.step = "ok", None, None, 0
+        self.sheetflow = None  # fesed.sheetflow_run.SheetFlowRun of a scene with [particles.bed]
         with _timed(self.timers, "setup"):
             prepare_out_dir(out_dir, scene)
-            self.sim = build_simulation(scene)
+            if is_sheetflow(scene):
+                with _timed(self.timers, "bed"):
+                    self.sheetflow = SheetFlowRun(scene, out_dir)
+            self.sim = build_simulation(scene, self.sheetflow.particles() if self.sheetflow else None)
+            if self.sheetflow:
+                self.sheetflow.attach(self.sim)
             fluid = self.sim.fluid
             import ufl
             from dolfinx import fem
@@ -139,7 +163,7 @@ class CoupledRun:
             self._dp_form = fem.form(fluid.dpdy * ufl.dx) if hasattr(fluid, "dpdy") else None
             self._assemble = fem.assemble_scalar
         self.dt_f = fluid.dt
-        self.nsteps = max(1, round(scene.run.t_end / self.dt_f))
+        self.nsteps = max(1, round((scene.run.t_end - self.sim.t) / self.dt_f))  # t_end: absolute time
         self.output_steps = max(1, round(scene.run.output_every / self.dt_f))
         self.series = ParticleSeries(out_dir) if scene.output.particles else None
         self.profiles = {"y": None, "t": [], "eps_s": [], "ux": []}
@@ -148,31 +172,87 @@ class CoupledRun:
         self.plot, self.plot_warnings = None, []
         enabled = progress and scene.run.progress
         self.bar = Progress(self.nsteps * self.dt_f, label=scene.name, enabled=enabled)
+        self.ckpt = (Checkpointer(out_dir, checkpoint_every, self.dt_f, "coupled", scene, restart)
+                     if checkpoint_every else None)
+        self.defer_interrupt, self.stop_requested, self._consistent = self.ckpt is not None, False, True
+        self.resumed, self._chunk_start, self._t0 = restart is not None, 0, self.sim.t
+        self._wall_before = restart.meta.get("wall_time_s", 0.0) if restart else 0.0
+        if restart is not None:
+            self.restore(restart)
+
+    # ---- checkpoints -----------------------------------------------------------------------------------
+    def checkpoint_state(self) -> dict:
+        """The simulation's state (DEM, fluid, coupling) and the run's records (fesed.checkpoint)."""
+        return {"sim": self.sim.get_state(), "step": self.step, "chunk_start": self._chunk_start,
+                "timers": dict(self.timers),
+                "profiles": self.profiles, "samples": self.samples, "history": self.history,
+                "series": list(self.series.entries) if self.series else [], "rng": random_state(),
+                "sheetflow": self.sheetflow.get_state() if hasattr(self.sheetflow, "get_state") else None}
+
+    def restore(self, restart: Restart) -> None:
+        """Continue from a checkpoint of this run (its fluid step may differ from this one's)."""
+        state = restart.state
+        self.sim.set_state(state["sim"])
+        same = restart.meta["dt"] == self.dt_f
+        self.step = int(state["step"]) if same else round((self.sim.t - self._t0) / self.dt_f)
+        self._chunk_start = int(state["chunk_start"]) if same else self.step
+        self.timers.update(state["timers"])
+        self.profiles, self.samples, self.history = state["profiles"], state["samples"], state["history"]
+        if self.series is not None:
+            self.series.entries = [tuple(e) for e in state["series"]]
+        if state.get("sheetflow") is not None:
+            self.sheetflow.set_state(state["sheetflow"])
+        set_random_state(state["rng"])
+
+    def _checkpoint(self) -> None:
+        with _timed(self.timers, "checkpoint"):
+            wall = self._wall_before + time.perf_counter() - self._wall0
+            self.ckpt.write(self.checkpoint_state(), self.step, self.sim.t, wall)
 
     # ---- loop ------------------------------------------------------------------------------------------
     def advance(self) -> None:
         sim = self.sim
-        self._output()
-        self._record_history()
+        if not self.resumed:
+            self._output()
+            self._record_history()
         tick = max(1, self.nsteps // 100)
         while self.step < self.nsteps:
+            self._consistent = False
             next_output = min((self.step // self.output_steps + 1) * self.output_steps, self.nsteps)
-            target = min(next_output, self.step + tick)
-            sim.run(steps=target - self.step)
+            # samples at the chunk ends of the run without checkpoints, so that checkpoints change nothing
+            natural = min(next_output, self._chunk_start + tick)
+            target = natural if self.ckpt is None else min(natural, self.ckpt.next_step(self.step))
+            try:
+                sim.run(steps=target - self.step,
+                        callback=self.sheetflow.after_step if self.sheetflow else None)
+            except Exception as e:
+                if not stability.is_solver_error(e):
+                    raise
+                # a KSP / SNES divergence or NaN in the column, channel or averaging solve (fesed.stability)
+                self.step = int(sim.steps) + 1  # the step that failed
+                self._record_blow_up(stability.solver_failure(e, self.step, sim.t).blow_up_dict())
+                self.status, self.step = "solver-failure", int(sim.steps)
+                return
             self.step = target
             with _timed(self.timers, "checks"):
                 bad = find_blow_up(sim.dem, self.scene.dem.max_speed)
-                if bad is None and not np.all(np.isfinite(_fluid_velocity(sim.fluid).x.array)):
-                    bad = {"particle_id": -1, "position": [math.nan] * 3, "velocity": [math.nan] * 3,
-                           "reason": "NaN/Inf fluid velocity", "n_bad_particles": 0}
+                fluid_bad = None if bad is not None else stability.fluid_nonfinite(_fluid_velocity(sim.fluid))
+                bad = bad or (fluid_bad and fluid_bad.at(self.step, sim.t).blow_up_dict())
             if bad is not None:
                 self._record_blow_up(bad)
                 return
-            with _timed(self.timers, "measure"):
-                self._sample()
-            if target == next_output:
-                self._output()
+            if target == natural:
+                self._chunk_start = target
+                with _timed(self.timers, "measure"):
+                    self._sample()
+                if target == next_output:
+                    self._output()
+            self._consistent = True
+            if self.ckpt is not None and self.ckpt.due(self.step):
+                self._checkpoint()
             self.bar.update(sim.t)
+            if self.stop_requested:
+                raise KeyboardInterrupt
 
     def _output(self) -> None:
         sim = self.sim
@@ -196,6 +276,8 @@ class CoupledRun:
         self.history["t"].append(float(sim.t))
         self.history["w"].append(-float(np.asarray(sim.dem.v)[0, 1]) if sim.dem.n else math.nan)
         self.history["dp"].append(-float(self._assemble(self._dp_form)) if self._dp_form else math.nan)
+        if self.sheetflow:
+            self.sheetflow.record()
 
     def _sample(self) -> None:
         sim = self.sim
@@ -213,6 +295,9 @@ class CoupledRun:
     def _record_blow_up(self, bad: dict) -> None:
         self.status, self.blow_up = "blow-up", blow_up_report(bad, "coupling step", self.step, self.sim.t,
                                                               self.series)
+        fluid_failed = bad["particle_id"] < 0  # "NaN/Inf fluid velocity"
+        self.blow_up["restart"] = instability_advice(self.out_dir, self.scene, fluid_failed, self.ckpt)
+        self.blow_up["message"] += f"; {self.blow_up['restart']}"
 
     # ---- results ---------------------------------------------------------------------------------------
     def measurements(self) -> dict:
@@ -236,7 +321,7 @@ class CoupledRun:
                 "rel_error": w / w_law - 1.0,
                 "height_m": float(np.asarray(dem.x)[0, 1]),
             }
-        elif dem.n > 1 and self.samples["t"]:
+        elif dem.n > 1 and self.samples["t"] and not self.sheetflow:  # a fluidized bed's, not a sheet flow's
             weight = float(np.sum((rho_s - rho_f) * np.pi / 6.0 * d**3)) * g / sim.fluid.area
             dp = float(np.mean(self.samples["dp"]))
             out["bed"] = {
@@ -256,9 +341,12 @@ class CoupledRun:
     def finish(self) -> dict:
         sim, scene = self.sim, self.scene
         self.bar.close(sim.t)
+        if (self.ckpt is not None and self.status in ("ok", "interrupted") and self._consistent
+                and self.ckpt.last_step != self.step):
+            self._checkpoint()  # the end (to extend the run) or where Ctrl-C stopped it
         with _timed(self.timers, "measure"):
-            measurements = self.measurements() if self.status != "blow-up" else {}
-        if self.status != "blow-up" and scene.output.plots:
+            measurements = self.measurements() if self.status not in ("blow-up", "solver-failure") else {}
+        if self.status not in ("blow-up", "solver-failure") and scene.output.plots:
             t0 = time.perf_counter()
             self.plot = self._plot(measurements)
             self.timers["plot"] = time.perf_counter() - t0
@@ -273,6 +361,7 @@ class CoupledRun:
             "scene_name": scene.name,
             "kind": "coupled",
             "out_dir": str(self.out_dir),
+            "active": active_terms(scene),
             "n_particles": int(sim.dem.n),
             "coupling_steps": int(sim.steps),
             "coupling_steps_planned": self.nsteps,
@@ -296,6 +385,7 @@ class CoupledRun:
                 "n_capped_steps": int(sim.n_capped_steps),
                 "capped_volume_m3": float(sim.capped_volume),
                 "n_outside": int(sim.n_outside),
+                "first_capped": sim.first_capped,  # fesed.stability report of the first eps_s above the cap
             },
             "wall_time_s": time.perf_counter() - self._wall0,
             "timers_s": timers,
@@ -311,10 +401,17 @@ class CoupledRun:
                          "machine": platform.machine()},
             "scene": scene.to_dict(),
         }
+        if self.ckpt is not None:
+            summary["checkpoints"] = self.ckpt.summary()
+        if self.sheetflow:
+            with _timed(timers, "sheetflow"):
+                summary.update(self.sheetflow.finish(self.status))
+            summary["warnings"] += summary["sheetflow_warnings"]
         if self.blow_up:
             summary["blow_up"] = self.blow_up
         if self.error:
             summary["error"] = self.error
+            summary["restart"] = instability_advice(self.out_dir, scene, True, self.ckpt)
         write_summary(self.out_dir / "summary.json", summary)
         return summary
 
@@ -335,7 +432,7 @@ class CoupledRun:
                 plots.plot_settling(h["t"], h["w"], path, w_terminal=s["drag_law_terminal_velocity_m_s"],
                                     t_ode=t_ode, w_ode=w_ode, law=s["drag_law"], diameter=s["diameter_m"],
                                     title=title)
-            elif self.sim.dem.n > 1 and self._dp_form:
+            elif self.sim.dem.n > 1 and self._dp_form and not self.sheetflow:  # sheet flow: its own plots
                 path = self.out_dir / BED_PLOT
                 plots.plot_bed(self.profiles, h, path, weight=self._buoyant_weight(), title=title)
             else:
@@ -397,6 +494,10 @@ def format_coupled_summary(summary: dict) -> str:
             f"vs buoyant weight per area {b['buoyant_weight_per_area_Pa']:.4g} Pa (ratio "
             f"{b['pressure_drop_over_weight']:.4f})"
         )
+    if summary.get("checkpoints"):
+        from fesed.summary import format_checkpoints
+
+        lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
     lines.append(f"  output in {summary['out_dir']}")
     return "\n".join(lines)
 

@@ -57,7 +57,13 @@ filter (bandwidth b) and the P1-deposit/P2-velocity mismatch, O((b^2 + h^2) d^2u
 equal where u_new is uniform over the filter width. ``implicit_drag_exchange`` holds both, rows (fluid,
 grains), (2, 3) [N], of the last step (zero along the axes not implicit).
 
-MPI: serial (like ``fesed.locate``).
+MPI: the 1DV column with a slab-decomposed DEM (``fesed.dem.decomposition.DistributedDEM``, one slab of
+grains per rank): every rank holds the whole column (its mesh on COMM_SELF) and its own grains; the deposits
+are summed over the ranks (``Averager.particle_comm``), so every rank solves the same column; forces are
+per grain on its owner; the coupling's per-grain state of the last step (fluid forces, diameters, densities,
+added-mass history) travels with migrating grains (``DistributedDEM.carried``); sums over grains (momentum in
+transit, implicit drag on the grains, grains outside) are allreduced. Every rank calls :meth:`step`
+(collective). The 2D/3D channel (DOLFINx-distributed mesh) with a distributed DEM is not supported yet.
 """
 from __future__ import annotations
 
@@ -126,6 +132,12 @@ class CouplingConfig:
         return tuple(f for f in on if f not in held)
 
 
+def _mpi():
+    from mpi4py import MPI
+
+    return MPI
+
+
 def set_external_force(dem, f: np.ndarray) -> None:
     """dem.f_ext = f, effective from the first half kick of the next ``dem.run`` (module docstring)."""
     dem.set_external_force(f)
@@ -155,12 +167,21 @@ class CoupledSimulation:
         self.feedback = config.feedback_for(fluid.pressure_model)
         self.diameter = 2.0 * np.ascontiguousarray(dem.radius)
         self.rho_s = dem.mass / (np.pi / 6.0 * self.diameter**3)
-        params = config.averaging or AveragingParams(bandwidth=6.0 * float(self.diameter.max()))
+        self.comm = getattr(dem, "comm", None)  # a slab-decomposed DEM: collective steps (module docstring)
+        d_max = float(self.diameter.max(initial=0.0))
+        if self.comm is not None:
+            d_max = self.comm.allreduce(d_max, op=_mpi().MAX)
+            if not isinstance(fluid, ColumnFluid) or fluid.mesh.comm.Get_size() != 1:
+                raise NotImplementedError("a distributed DEM is coupled to the 1DV column only (its mesh on "
+                                          "COMM_SELF, replicated on every rank)")
+        params = config.averaging or AveragingParams(bandwidth=6.0 * d_max)
         self.averager = fluid.make_averager(params)
+        self.averager.particle_comm = self.comm
         self.forces: dict[str, np.ndarray] = {}
         self.fields: AveragedFields | None = None
         self.timings = {p: 0.0 for p in PHASES}
         self.steps = self.n_capped_steps = self.n_outside = 0
+        self.first_capped: dict | None = None  # fesed.stability report of the first eps_s above the cap
         self.capped_volume = 0.0
         self._history = None  # (U_f at the grains, v) of the last step: the added mass's accelerations
         self.implicit_axes: tuple[int, ...] = ()
@@ -206,12 +227,35 @@ class CoupledSimulation:
                 drag = self.forces["drag"]
                 drag[:, ax] = K[:, None] * (at_grains["U_f"][:, ax] - U_s[:, ax])
                 grains = np.zeros(3)
-                grains[ax] = drag[:, ax].sum(axis=0)
+                grains[ax] = self._sum_over_ranks(drag[:, ax].sum(axis=0))
                 self.implicit_drag_exchange = np.array([fluid.implicit_drag_force(), grains])
         with self._timer("dem"):
             set_external_force(dem, total_force(self.forces))
-            dem.run(self.substeps)
+            self._run_dem()
         self._count(loc)
+
+    def _run_dem(self) -> None:
+        """The n DEM sub-steps; with a distributed DEM the per-grain state of this step goes along with
+        grains that migrate (DistributedDEM.carried) and is read back in the DEM's new row order."""
+        dem = self.dem
+        if self.comm is None:
+            dem.run(self.substeps)
+            return
+        carried = dem.carried
+        carried.clear()
+        carried.update({"diameter": self.diameter, "rho_s": self.rho_s})
+        carried.update({"force:" + k: v for k, v in self.forces.items()})
+        if self._history is not None:
+            carried["history:U_f"], carried["history:v"] = self._history
+        dem.run(self.substeps)
+        self.diameter, self.rho_s = carried.pop("diameter"), carried.pop("rho_s")
+        self.forces = {k[6:]: carried.pop(k) for k in sorted(carried) if k.startswith("force:")}
+        if self._history is not None:
+            self._history = (carried.pop("history:U_f"), carried.pop("history:v"))
+        carried.clear()
+
+    def _sum_over_ranks(self, value):
+        return value if self.comm is None else self.comm.allreduce(value, op=_mpi().SUM)
 
     def run(self, until: float | None = None, *, steps: int | None = None, callback=None) -> int:
         """Step until the fluid time reaches ``until`` [s] (within dt_f / 1000) or for ``steps`` steps;
@@ -278,11 +322,16 @@ class CoupledSimulation:
 
     def _count(self, loc) -> None:
         self.steps += 1
-        self.n_outside = int(np.count_nonzero(loc.cells < 0))
+        self.n_outside = int(self._sum_over_ranks(int(np.count_nonzero(loc.cells < 0))))
         if self.fields.n_capped:
             if not self.n_capped_steps:
+                from fesed.stability import eps_s_cap
+
+                report = eps_s_cap(self.averager, self.fields).at(self.steps, self.fluid.t)
+                self.first_capped = report.to_dict()
                 warnings.warn(f"coupling step {self.steps}: eps_s capped at {self.averager.params.cap} on "
-                              f"{self.fields.n_capped} dofs (counted in summary())", stacklevel=3)
+                              f"{self.fields.n_capped} dofs (counted in summary()); {report.message}",
+                              stacklevel=3)
             self.n_capped_steps += 1
             self.capped_volume += self.fields.capped_volume
 
@@ -291,6 +340,39 @@ class CoupledSimulation:
         t0 = time.perf_counter()
         yield
         self.timings[phase] += time.perf_counter() - t0
+
+    # ---- checkpoint ----------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """The coupling's own state between steps (the last step's forces and drag coefficients, the added
+        mass's history, counters, timers) with the fluid's (``fluid.get_state()``) and the DEM's."""
+        return {
+            "forces": {k: v.copy() for k, v in self.forces.items()},
+            "history": None if self._history is None else tuple(a.copy() for a in self._history),
+            "implicit_drag_exchange": self.implicit_drag_exchange.copy(),
+            "counters": {"steps": self.steps, "n_capped_steps": self.n_capped_steps,
+                         "n_outside": self.n_outside, "capped_volume": self.capped_volume},
+            "timings": dict(self.timings),
+            "averager": {"iterations": self.averager.iterations, "timings": dict(self.averager.timings)},
+            "fluid": self.fluid.get_state(),
+            "dem": self.dem.get_state(),
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Continue from ``get_state()`` of a simulation built from the same scene; ``fields`` stays None
+        until the next step averages again."""
+        self.dem.set_state(state["dem"])
+        self.fluid.set_state(state["fluid"])
+        self.forces = {k: np.array(v) for k, v in state["forces"].items()}
+        hist = state["history"]
+        self._history = None if hist is None else tuple(np.array(a) for a in hist)
+        self.implicit_drag_exchange = np.array(state["implicit_drag_exchange"])
+        c = state["counters"]
+        self.steps, self.n_capped_steps, self.n_outside = c["steps"], c["n_capped_steps"], c["n_outside"]
+        self.capped_volume = float(c["capped_volume"])
+        self.timings.update(state["timings"])
+        self.averager.iterations = state["averager"]["iterations"]
+        self.averager.timings.update(state["averager"]["timings"])
+        self.fields = None
 
     # ---- diagnostics ---------------------------------------------------------------------------------
     @property
@@ -301,7 +383,7 @@ class CoupledSimulation:
     @property
     def momentum_in_transit(self) -> np.ndarray:
         """dt_f sum of the last feedback forces [kg m/s] (3,): given to the grains, owed to the fluid."""
-        return self.fluid.dt * self.feedback_force().sum(axis=0)
+        return self.fluid.dt * self._sum_over_ranks(self.feedback_force().sum(axis=0))
 
     def particle_momentum(self) -> np.ndarray:
         """sum m v of the mobile grains [kg m/s] (3,)."""
@@ -427,6 +509,17 @@ class ColumnFluid:
         gp[:, 1] = ev["dpdy"].values(loc, fill=0.0)[:, 0]
         out["eps_f"] = np.ascontiguousarray(ev["eps"].values(loc, fill=1.0)[:, 0])
         return out
+
+    def get_state(self) -> dict:
+        """The column solver's state and the vertical closure's fields (for a checkpoint)."""
+        return {"solver": self.solver.get_state(), "v_f": self.v_f.x.array.copy(),
+                "dpdy": self.dpdy.x.array.copy(), "fy": self._fy.copy(), "flux_y": self._flux_y.copy()}
+
+    def set_state(self, state: dict) -> None:
+        self.solver.set_state(state["solver"])
+        self.v_f.x.array[:] = state["v_f"]
+        self.dpdy.x.array[:] = state["dpdy"]
+        self._fy, self._flux_y = np.array(state["fy"]), np.array(state["flux_y"])
 
     def momentum(self) -> np.ndarray:
         """Fluid momentum rho A int eps_f u dy along x [kg m/s], as (3,) (y, z: 0; the vertical momentum is

@@ -18,7 +18,9 @@ from types import ModuleType
 
 import numpy as np
 
-from fesed import __version__
+from fesed import __version__, parallel
+from fesed.active_terms import active_terms
+from fesed.checkpoint import Checkpointer, Restart, instability_advice, random_state, set_random_state
 from fesed.progress import Progress
 from fesed.run_control import execute
 from fesed.scene import Scene
@@ -36,8 +38,16 @@ def _engine(engine: ModuleType | None) -> ModuleType:
 
 
 def initial_particles(scene: Scene, engine: ModuleType | None = None) -> dict[str, np.ndarray | None]:
-    """Arrays x (m), radius (m), density (kg/m3), v (m/s), omega (rad/s), frozen of the scene's particles."""
+    """Arrays x (m), radius (m), density (kg/m3), v (m/s), omega (rad/s), frozen of the scene's particles.
+
+    A sheet-flow bed (``[particles.bed]``) is built or loaded from its cache (:mod:`fesed.sheetflow_bed`;
+    ``cache = "run"`` has no output folder here, so the bed is built without a cache).
+    """
     p = scene.particles
+    if p.bed is not None:
+        from fesed.sheetflow_bed import scene_bed
+
+        return scene_bed(scene).particles()
     if p.lattice is not None:
         lat = p.lattice
         # Sites pushed across a periodic face by the jitter are wrapped by the engine, as in LAMMPS.
@@ -79,10 +89,18 @@ def _needs_buoyancy_force(scene: Scene) -> bool:
     return scene.body.buoyancy_density > 0 and p.lattice is None and len({s.density for s in p.list}) > 1
 
 
-def build_dem(scene: Scene, engine: ModuleType | None = None):
-    """A ``fesed.dem.DEM`` holding the scene's initial particles, walls, contact law and body forces."""
+def build_dem(scene: Scene, engine: ModuleType | None = None, particles: dict | None = None, comm=None):
+    """A ``fesed.dem.DEM`` holding the scene's initial particles (or ``particles``, arrays as
+    :func:`initial_particles` returns them), walls, contact law and body forces; with ``comm`` (an mpi4py
+    communicator of several ranks) the ``fesed.dem.decomposition.DistributedDEM`` of this rank's slab
+    (every rank passes the same global particles)."""
     eng = _engine(engine)
-    parts = initial_particles(scene, eng)
+    make = eng.DEM
+    if comm is not None:
+        from functools import partial
+
+        make = partial(importlib.import_module("fesed.dem.decomposition").DistributedDEM, comm=comm)
+    parts = initial_particles(scene, eng) if particles is None else particles
     c, dom, density = scene.contact, scene.domain, parts["density"]
     contact = eng.ContactParams(
         kn=c.kn,
@@ -100,7 +118,7 @@ def build_dem(scene: Scene, engine: ModuleType | None = None):
     with warnings.catch_warnings():
         # the scene layer has already reported dt > t_c/50 (derive().warnings); don't say it twice
         warnings.filterwarnings("ignore", message="DEM time step")
-        dem = eng.DEM(
+        dem = make(
             parts["x"],
             parts["radius"],
             density,
@@ -124,26 +142,29 @@ def build_dem(scene: Scene, engine: ModuleType | None = None):
 
 
 def find_blow_up(dem, max_speed: float) -> dict | None:
-    """The worst particle if any position or velocity is NaN/Inf or a speed exceeds ``max_speed`` (m/s)."""
-    x, v = np.asarray(dem.x), np.asarray(dem.v)
-    finite = np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1)
-    speed = np.linalg.norm(np.where(finite[:, None], v, 0.0), axis=1)
-    bad = ~finite | (speed > max_speed)
-    if not bad.any():
+    """The worst particle if any position or velocity is NaN/Inf, a pair or wall overlap exceeds 10 % of
+    d, or a speed exceeds ``max_speed`` (m/s); the dict also holds the fesed.stability report's check,
+    quantity, value, limit and location.
+
+    Collective for a distributed engine: the report of the lowest rank that has one, with the bad
+    particles of all ranks counted, on every rank."""
+    bad = _find_blow_up_here(dem, max_speed)
+    comm = parallel.comm_of(dem)
+    if comm is None:
+        return bad
+    found = [r for r in comm.allgather(bad) if r is not None]
+    if not found:
         return None
-    k = int(np.flatnonzero(~finite)[0]) if not finite.all() else int(np.argmax(speed))
-    reason = (
-        "NaN/Inf position or velocity"
-        if not finite[k]
-        else f"speed {speed[k]:.4g} m/s > dem.max_speed {max_speed:.4g} m/s"
-    )
-    return {
-        "particle_id": int(np.asarray(dem.ids)[k]),
-        "position": x[k].tolist(),
-        "velocity": v[k].tolist(),
-        "reason": reason,
-        "n_bad_particles": int(bad.sum()),
-    }
+    return dict(found[0], n_bad_particles=sum(r["n_bad_particles"] for r in found))
+
+
+def _find_blow_up_here(dem, max_speed: float) -> dict | None:
+    """NaN/Inf, overlap above 10 % of d (pairs and walls) or a speed above ``max_speed`` on this rank
+    (fesed.stability.dem_failure), as a blow-up dict."""
+    from fesed.stability import dem_failure
+
+    bad = dem_failure(dem, max_speed)
+    return None if bad is None else bad.blow_up_dict()
 
 
 def blow_up_report(bad: dict, step_name: str, step: int, time_s: float, series) -> dict:
@@ -152,13 +173,14 @@ def blow_up_report(bad: dict, step_name: str, step: int, time_s: float, series) 
     entries = series.entries if series else []
     last = f"{entries[-1][1]} (t = {entries[-1][0]:.6g} s)" if entries else "none"
     pos = ", ".join(f"{c:.4g}" for c in bad["position"])
+    # a fesed.stability report names its own location (a fluid dof, a pair, a sub-solve)
+    where = bad.get("where") or f"particle id {bad['particle_id']} at ({pos}) m"
     bad.update(
         step=step,
         time=float(time_s),
         last_good_snapshot=last,
-        message=f"numerical blow-up at {step_name} {step} (t = {time_s:.6g} s): particle id "
-        f"{bad['particle_id']} at ({pos}) m, {bad['reason']}; {bad['n_bad_particles']} "
-        f"particle(s) affected; last good snapshot: {last}",
+        message=f"numerical blow-up at {step_name} {step} (t = {time_s:.6g} s): {where}, {bad['reason']}; "
+        f"{bad['n_bad_particles']} particle(s) affected; last good snapshot: {last}",
     )
     return bad
 
@@ -174,13 +196,14 @@ class CollisionProbe:
         self.t_start = self.t_end = self.v_after = None
         self._prev = (dem.time, *self._gap_and_vn(dem))
         self.v_before = self._prev[2]
-        m = np.asarray(dem.mass)
+        m = parallel.gather_particles(dem, {"mass": dem.mass}, root_only=False)["mass"]
         self.m_eff = float(m[0] * m[1] / (m[0] + m[1]))
 
     @staticmethod
     def _gap_and_vn(dem) -> tuple[float, float]:
-        i, j = np.argsort(np.asarray(dem.ids))[:2]
-        x, v, r = np.asarray(dem.x), np.asarray(dem.v), np.asarray(dem.radius)
+        a = parallel.gather_particles(dem, {"x": dem.x, "v": dem.v, "radius": dem.radius}, root_only=False)
+        i, j = np.argsort(a["ids"])[:2]
+        x, v, r = a["x"], a["v"], a["radius"]
         dx = x[j] - x[i]
         dist = float(np.linalg.norm(dx))
         return dist - float(r[i] + r[j]), float(np.dot(v[j] - v[i], dx / dist))
@@ -225,10 +248,11 @@ class CollisionProbe:
 def measure_slab(dem, scene: Scene, engine: ModuleType | None = None) -> dict:
     """Solid fraction and mean pair contacts per grain of the grains with ylo < y < yhi (bed.in's slab)."""
     ylo, yhi = scene.measure.slab
-    x, radius = np.asarray(dem.x), np.asarray(dem.radius)
+    a = parallel.gather_particles(dem, {"x": dem.x, "radius": dem.radius, "counts": dem.contact_counts()},
+                                  root_only=False)  # all particles on every rank (collective)
+    x, radius, counts = a["x"], a["radius"], a["counts"]
     area = (scene.domain.hi[0] - scene.domain.lo[0]) * (scene.domain.hi[2] - scene.domain.lo[2])
     inside = (x[:, 1] > ylo) & (x[:, 1] < yhi)
-    counts = np.asarray(dem.contact_counts())
     return {
         "ylo": ylo,
         "yhi": yhi,
@@ -251,7 +275,13 @@ def prepare_out_dir(out_dir: Path, scene: Scene) -> None:
 
 def write_snapshot(series: ParticleSeries, dem, time_s: float | None = None,
                    extra: dict | None = None) -> None:
-    """One particle snapshot of ``dem`` at ``time_s`` (default: the DEM's time), with ``extra`` point data."""
+    """One particle snapshot of ``dem`` at ``time_s`` (default: the DEM's time), with ``extra`` point data.
+
+    A distributed engine's particles are gathered to rank 0, sorted by id, which writes the one series
+    (the gather checks that every particle is owned exactly once); collective."""
+    if parallel.comm_of(dem) is not None:
+        _write_gathered_snapshot(series, dem, dem.time if time_s is None else time_s, extra)
+        return
     series.write(
         dem.time if time_s is None else time_s,
         np.asarray(dem.x),
@@ -266,6 +296,24 @@ def write_snapshot(series: ParticleSeries, dem, time_s: float | None = None,
     )
 
 
+def _write_gathered_snapshot(series: ParticleSeries, dem, time_s: float, extra: dict | None) -> None:
+    extra = dict(extra or {})
+    data = {"x": dem.x, "radius": dem.radius, "velocity": dem.v, "omega": dem.omega, "force": dem.force,
+            "contacts": dem.contact_counts(), "frozen": dem.frozen,
+            **{f"extra:{k}": v for k, v in extra.items()}}
+    g = parallel.gather_particles(dem, data)
+    comm = parallel.comm_of(dem)
+
+    def write():
+        series.write(time_s, g["x"], radius=g["radius"], velocity=g["velocity"], omega=g["omega"],
+                     force=g["force"], contacts=g["contacts"], ids=g["ids"], frozen=g["frozen"],
+                     extra={k: g[f"extra:{k}"] for k in extra})
+
+    parallel.on_root(comm, write)
+    if not parallel.is_root(comm):
+        series.record(time_s)
+
+
 @contextmanager
 def _timed(timers: dict, phase: str):
     """Add the wall seconds of the ``with`` block to ``timers[phase]``."""
@@ -277,16 +325,26 @@ def _timed(timers: dict, phase: str):
 
 
 def run_dem_scene(
-    scene: Scene, out_dir: str | Path, progress: bool = True, *, engine: ModuleType | None = None
+    scene: Scene,
+    out_dir: str | Path,
+    progress: bool = True,
+    *,
+    engine: ModuleType | None = None,
+    checkpoint_every: float | None = None,
+    restart: Restart | None = None,
 ) -> dict:
     """Run ``scene`` with snapshots and a summary in ``out_dir`` (created); returns the summary dict.
 
     ``summary["status"]`` is "ok", "blow-up" (NaN/Inf or a speed above dem.max_speed; the last good
     snapshot stays on disk), "interrupted" (Ctrl-C) or "error" (the engine raised; re-raised once the
     summary is written). The caller decides whether ``out_dir`` may be non-empty; no file is deleted.
-    ``engine`` replaces the ``fesed.dem`` module (tests use a stand-in).
+    ``engine`` replaces the ``fesed.dem`` module (tests use a stand-in). ``checkpoint_every`` [s]: write a
+    checkpoint (fesed.checkpoint) every that much simulated time, at the end and when interrupted;
+    ``restart``: continue from that checkpoint of this run.
     """
-    return execute(DemRun(scene, Path(out_dir), progress=progress, engine=engine))
+    run = DemRun(scene, Path(out_dir), progress=progress, engine=engine, checkpoint_every=checkpoint_every,
+                 restart=restart)
+    return execute(run)
 
 
 class DemRun:
@@ -296,31 +354,87 @@ class DemRun:
     """
 
     def __init__(
-        self, scene: Scene, out_dir: Path, *, progress: bool = True, engine: ModuleType | None = None
+        self,
+        scene: Scene,
+        out_dir: Path,
+        *,
+        progress: bool = True,
+        engine: ModuleType | None = None,
+        checkpoint_every: float | None = None,
+        restart: Restart | None = None,
     ):
         self._wall0 = time.perf_counter()
         self.scene, self.out_dir, self.engine = scene, out_dir, engine
         self.derived = derive(scene)
         self.timers = dict.fromkeys(["setup", "stepping", "output", "checks", "measure"], 0.0)
         self.step, self.status, self.blow_up, self.error = 0, "ok", None, None
+        # several MPI ranks (mpirun): a slab-decomposed DEM, files from rank 0 (fesed.parallel)
+        self.comm = parallel.world() if engine is None else None
+        if self.comm is not None and (checkpoint_every or restart is not None):
+            raise OutputDirError("checkpoints and restarts are not yet available with several MPI ranks")
         with _timed(self.timers, "setup"):
-            prepare_out_dir(out_dir, scene)
-            self.dem = build_dem(scene, engine)
+            parallel.on_root(self.comm, prepare_out_dir, out_dir, scene)
+            self.dem = build_dem(scene, engine, comm=self.comm)
         self.series = ParticleSeries(out_dir) if scene.output.particles else None
         self.probe = CollisionProbe(self.dem) if scene.measure.collision else None
         self.bar = Progress(
-            self.derived.nsteps * scene.dem.dt, label=scene.name, enabled=progress and scene.run.progress
+            self.derived.nsteps * scene.dem.dt, label=scene.name,
+            enabled=progress and scene.run.progress and parallel.is_root(self.comm),
         )
+        self.ckpt = (Checkpointer(out_dir, checkpoint_every, scene.dem.dt, "dem", scene, restart)
+                     if checkpoint_every else None)
+        # with checkpoints, Ctrl-C stops at the end of the current chunk (run_control), which is then saved
+        self.defer_interrupt, self.stop_requested, self._consistent = self.ckpt is not None, False, True
+        self.resumed = restart is not None
+        self._wall_before = restart.meta.get("wall_time_s", 0.0) if restart else 0.0
+        if restart is not None:
+            self.restore(restart)
+
+    # ---- checkpoints -----------------------------------------------------------------------------------
+    def checkpoint_state(self) -> dict:
+        """Everything the loop needs to go on from here (fesed.checkpoint)."""
+        return {
+            "engine": self.dem.get_state(),
+            "step": self.step,
+            "timers": dict(self.timers),
+            "series": list(self.series.entries) if self.series else [],
+            "probe": dict(vars(self.probe)) if self.probe else None,
+            "rng": random_state(),
+        }
+
+    def restore(self, restart: Restart) -> None:
+        """Continue from a checkpoint of this run (``restart.meta["dt"]`` may differ from dem.dt)."""
+        state, dt = restart.state, self.scene.dem.dt
+        self.dem.set_state(state["engine"])
+        self.step = int(state["step"]) if restart.meta["dt"] == dt else round(self.dem.time / dt)
+        self.timers.update(state["timers"])
+        if self.series is not None:
+            self.series.entries = [tuple(e) for e in state["series"]]
+        if self.probe is not None and state["probe"] is not None:
+            vars(self.probe).update(state["probe"])
+        set_random_state(state["rng"])
+
+    def _checkpoint(self) -> None:
+        with _timed(self.timers, "checkpoint"):
+            self.ckpt.write(self.checkpoint_state(), self.step, self.dem.time, self._wall())
+
+    def _wall(self) -> float:
+        return self._wall_before + time.perf_counter() - self._wall0
 
     def advance(self) -> None:
-        """Step to the end in chunks, writing snapshots at output steps; stop at a blow-up."""
+        """Step to the end in chunks, writing snapshots at output steps (and checkpoints); stop at a
+        blow-up."""
         dem, derived, probe = self.dem, self.derived, self.probe
-        self._snapshot()
+        if not self.resumed:
+            self._snapshot()
         tick = max(1, derived.nsteps // 100)  # progress and blow-up checks every 1 % of the run
         while self.step < derived.nsteps:
+            self._consistent = False
             next_output = min((self.step // derived.output_steps + 1) * derived.output_steps, derived.nsteps)
             chunk = 1 if probe is not None and not probe.done else tick
             target = min(next_output, self.step + chunk)
+            if self.ckpt is not None:  # DEM.run's chunks join bit for bit, so extra boundaries change nothing
+                target = min(target, self.ckpt.next_step(self.step))
             with _timed(self.timers, "stepping"):
                 dem.run(target - self.step)
             self.step = target
@@ -333,15 +447,24 @@ class DemRun:
                 return
             if target == next_output:
                 self._snapshot()
+            self._consistent = True
+            if self.ckpt is not None and self.ckpt.due(self.step):
+                self._checkpoint()
             self.bar.update(dem.time)
+            if self.stop_requested:
+                raise KeyboardInterrupt
 
     def _snapshot(self) -> None:
         if self.series is not None:
             with _timed(self.timers, "output"):
-                write_snapshot(self.series, self.dem)
+                write_snapshot(self.series, self.dem)  # (distributed: gathers, checking ownership)
+        elif self.comm is not None:
+            self.dem.check_ownership()  # every output: each particle owned by exactly one rank
 
     def _record_blow_up(self, bad: dict) -> None:
         report = blow_up_report(bad, "step", self.step, self.dem.time, self.series)
+        report["restart"] = instability_advice(self.out_dir, self.scene, False, self.ckpt)
+        report["message"] += f"; {report['restart']}"
         self.status, self.blow_up = "blow-up", report
 
     def measurements(self) -> dict:
@@ -358,6 +481,9 @@ class DemRun:
         """Close the progress bar, measure, and write and return the summary."""
         dem, scene, derived = self.dem, self.scene, self.derived
         self.bar.close(dem.time)
+        if (self.ckpt is not None and self.status in ("ok", "interrupted") and self._consistent
+                and self.ckpt.last_step != self.step):
+            self._checkpoint()  # the end (to extend the run) or where Ctrl-C stopped it
         measurements = self.measurements()
         timers = dict(self.timers)
         timers.update({f"dem.{k}": v for k, v in getattr(dem, "timers", {}).items()})
@@ -368,8 +494,10 @@ class DemRun:
             "fesed_version": __version__,
             "status": self.status,
             "scene_name": scene.name,
+            "kind": "dem",
             "out_dir": str(self.out_dir),
-            "n_particles": int(dem.n),
+            "active": active_terms(scene),
+            "n_particles": parallel.n_global(dem),
             "nsteps": steps,
             "nsteps_planned": derived.nsteps,
             "time_reached": float(dem.time),
@@ -379,7 +507,7 @@ class DemRun:
             "warnings": list(derived.warnings),
             "wall_time_s": time.perf_counter() - self._wall0,
             "timers_s": timers,
-            "particle_steps_per_second": dem.n * steps / stepping if stepping > 0 else 0.0,
+            "particle_steps_per_second": parallel.n_global(dem) * steps / stepping if stepping > 0 else 0.0,
             "memory_bytes": dem.memory_bytes() if hasattr(dem, "memory_bytes") else None,
             "snapshots": {
                 "pvd": self.series.pvd_path.name if self.series else None,
@@ -394,9 +522,23 @@ class DemRun:
             },
             "scene": scene.to_dict(),
         }
+        if self.ckpt is not None:
+            summary["checkpoints"] = self.ckpt.summary()
         if self.blow_up:
             summary["blow_up"] = self.blow_up
         if self.error:
             summary["error"] = self.error
-        write_summary(self.out_dir / "summary.json", summary)
+        if self.comm is not None:
+            summary["mpi"] = mpi_summary(dem)
+        parallel.on_root(self.comm, write_summary, self.out_dir / "summary.json", summary)
         return summary
+
+
+def mpi_summary(dem) -> dict:
+    """Ranks, slab bounds [m], particles, migrations and DEM phase timers [s] per rank (collective); the
+    summary's ``timers_s`` and ``memory_bytes`` are rank 0's."""
+    comm = dem.comm
+    per_rank = comm.allgather({"particles": int(dem.n), "ghosts": int(dem.ng), "migrated": int(dem.migrated),
+                               "timers_s": dict(dem.timers)})
+    return {"ranks": comm.Get_size(), "decomposition": "slabs along x", "cuts_m": dem.cuts.tolist(),
+            "migrated": sum(r["migrated"] for r in per_rank), "per_rank": per_rank}

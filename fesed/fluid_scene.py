@@ -24,11 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from fesed import __version__
+from fesed.active_terms import active_terms
+from fesed.checkpoint import Checkpointer, Restart, instability_advice, random_state, set_random_state
 from fesed.progress import Progress
 from fesed.run_control import execute
 from fesed.scene import Scene
 from fesed.scene_checks import FluidDerived, derive_fluid, format_active
-from fesed.summary import write_summary
+from fesed.summary import format_checkpoints, write_summary
 
 PLOT_NAME = "profiles.png"
 MKM_FILE = Path("mkm_channel_retau180") / "DNS_channel_Retau_180.d"
@@ -125,6 +127,15 @@ class _ColumnRun:
         self.times.append(float(self.solver.t))
         for name in self.names:
             self.rows[name].append(self.solver.profile(name)[1])
+
+    def get_state(self) -> dict:
+        return {"solver": self.solver.get_state(), "times": list(self.times),
+                "rows": {n: list(r) for n, r in self.rows.items()}}
+
+    def set_state(self, state: dict) -> None:
+        self.solver.set_state(state["solver"])
+        self.times = [float(t) for t in state["times"]]
+        self.rows = {n: [np.asarray(r) for r in rows] for n, rows in state["rows"].items()}
 
     def profiles(self) -> dict:
         out = {"y": self.y, "t": np.asarray(self.times)}
@@ -254,20 +265,24 @@ def mkm_reference(derived: FluidDerived, re_tau: float) -> dict | None:
 
 
 # ------------------------------------------------------------------------------------------------- run
-def run_fluid_scene(scene: Scene, out_dir: str | Path, progress: bool = True) -> dict:
+def run_fluid_scene(scene: Scene, out_dir: str | Path, progress: bool = True, *,
+                    checkpoint_every: float | None = None, restart: Restart | None = None) -> dict:
     """Run the fluid-only ``scene`` with outputs and a summary in ``out_dir`` (created); returns the summary.
 
     ``summary["status"]``: "ok", "solver-failure" (FluidSolveError / ColumnSolverError: ``failure``
     names step, time and sub-solve; the outputs written so far stay), "interrupted" (Ctrl-C) or "error"
     (anything else; re-raised once the summary is written). The caller checks ``out_dir``.
+    ``checkpoint_every`` [s] and ``restart``: as :func:`fesed.dem_scene.run_dem_scene` (column mode).
     """
-    return execute(FluidRun(scene, Path(out_dir), progress=progress))
+    return execute(FluidRun(scene, Path(out_dir), progress=progress, checkpoint_every=checkpoint_every,
+                            restart=restart))
 
 
 class FluidRun:
     """One run of a fluid scene: the solver backend, output bookkeeping, timers and the summary."""
 
-    def __init__(self, scene: Scene, out_dir: Path, *, progress: bool = True):
+    def __init__(self, scene: Scene, out_dir: Path, *, progress: bool = True,
+                 checkpoint_every: float | None = None, restart: Restart | None = None):
         from fesed.dem_scene import prepare_out_dir
 
         self._wall0 = time.perf_counter()
@@ -285,6 +300,36 @@ class FluidRun:
             self.backend = _ColumnRun(cfg)
         self.timers["setup"] = time.perf_counter() - t0
         self.bar = Progress(scene.run.t_end, label=scene.name, enabled=progress and scene.run.progress)
+        if checkpoint_every and self.derived.mode != "column":
+            raise ValueError("checkpoint_every: checkpoints are written for the 1DV column only, not yet for "
+                             f"fluid.mode = {self.derived.mode!r}")
+        self.ckpt = (Checkpointer(out_dir, checkpoint_every, self.derived.dt, "fluid", scene, restart)
+                     if checkpoint_every else None)
+        self.defer_interrupt, self.stop_requested, self._consistent = self.ckpt is not None, False, True
+        self.resumed = restart is not None
+        self._wall_before = restart.meta.get("wall_time_s", 0.0) if restart else 0.0
+        if restart is not None:
+            self.restore(restart)
+
+    def checkpoint_state(self) -> dict:
+        """The solver's state, the profiles so far, counters and timers (fesed.checkpoint)."""
+        return {"backend": self.backend.get_state(), "step": self.step, "timers": dict(self.timers),
+                "rng": random_state()}
+
+    def restore(self, restart: Restart) -> None:
+        """Continue from a checkpoint of this run (its step may differ from this one's)."""
+        state, d = restart.state, self.derived
+        self.backend.set_state(state["backend"])
+        same = restart.meta["dt"] == d.dt
+        self.step = int(state["step"]) if same else round((self.backend.t - d.t0) / d.dt)
+        self.timers.update(state["timers"])
+        set_random_state(state["rng"])
+
+    def _checkpoint(self) -> None:
+        t0 = time.perf_counter()
+        wall = self._wall_before + t0 - self._wall0
+        self.ckpt.write(self.checkpoint_state(), self.step, self.backend.t, wall)
+        self.timers["checkpoint"] = self.timers.get("checkpoint", 0.0) + time.perf_counter() - t0
 
     def _sample(self) -> None:
         t0 = time.perf_counter()
@@ -294,8 +339,10 @@ class FluidRun:
     def advance(self) -> None:
         """Step to the end, sampling at t0 and every output step; stop at a solver failure."""
         d, b = self.derived, self.backend
-        self._sample()
+        if not self.resumed:
+            self._sample()
         while self.step < d.nsteps:
+            self._consistent = False
             t0 = time.perf_counter()
             try:
                 b.step()
@@ -307,10 +354,19 @@ class FluidRun:
             self.step += 1
             if self.step % d.output_steps == 0 or self.step == d.nsteps:
                 self._sample()
+            self._consistent = True
+            if self.ckpt is not None and self.ckpt.due(self.step):
+                self._checkpoint()
             self.bar.update(b.t)
+            if self.stop_requested:
+                raise KeyboardInterrupt
 
     def _record_failure(self, e: Exception) -> None:
+        from fesed.stability import solver_failure
+
         info = self.backend.failure(e)
+        report = solver_failure(e)  # the same check / quantity / value (PETSc reason) as coupled runs report
+        info.update(check=report.check, quantity=report.quantity, value=report.value)
         times = self.backend.profiles()["t"]
         last = f"t = {times[-1]:.6g} s" if len(times) else "none"
         where = [f"sub-solve '{info['subsolve']}' (PETSc prefix {info['petsc_prefix']})"]
@@ -323,12 +379,17 @@ class FluidRun:
             f"{', '.join(where)}: {info['reason']}; last good output: {last} (kept in summary.json profiles"
             + (f" and {self.backend.files[0]})" if self.backend.files else ")"),
         )
+        info["restart"] = instability_advice(self.out_dir, self.scene, True, self.ckpt)
+        info["message"] += f"; {info['restart']}"
         self.status, self.failure = "solver-failure", info
 
     def finish(self) -> dict:
         """Close the outputs, compare with the references, plot, write and return the summary."""
         scene, d, b = self.scene, self.derived, self.backend
         self.bar.close(b.t)
+        if (self.ckpt is not None and self.status in ("ok", "interrupted") and self._consistent
+                and self.ckpt.last_step != self.step):
+            self._checkpoint()  # the end (to extend the run) or where Ctrl-C stopped it
         b.close()
         profiles = b.profiles()
         measurements = {}
@@ -350,7 +411,7 @@ class FluidRun:
             "kind": "fluid",
             "out_dir": str(self.out_dir),
             "mode": d.mode,
-            "active": d.active,
+            "active": active_terms(scene),
             "nsteps": self.step,
             "nsteps_planned": d.nsteps,
             "time_reached": float(b.t),
@@ -376,6 +437,8 @@ class FluidRun:
             },
             "scene": scene.to_dict(),
         }
+        if self.ckpt is not None:
+            summary["checkpoints"] = self.ckpt.summary()
         if self.failure:
             summary["failure"] = self.failure
         if self.error:
@@ -506,6 +569,8 @@ def format_fluid_summary(summary: dict) -> str:
                 f"{100 * ch['mkm_max_rel_error_y_plus_gt_50']:.3g} % for y+ > 50"
             )
         lines.append(text)
+    if summary.get("checkpoints"):
+        lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
     if summary.get("failure"):
         lines.append(f"  {summary['failure']['message']}")
     if summary.get("error"):

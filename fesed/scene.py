@@ -60,6 +60,7 @@ from typing import Any, get_args, get_origin, get_type_hints
 
 from fesed import schema
 from fesed.column.config import CLOSURES, ColumnConfig
+from fesed.column.config import MIXING_LENGTHS as COLUMN_MIXING_LENGTHS
 from fesed.column.config import STARTS as COLUMN_STARTS
 from fesed.fluid.config import ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig, SGSConfig
 from fesed.scene_checks import (
@@ -94,6 +95,7 @@ from fesed.schema import (
 
 __all__ = [
     # tables
+    "Bed",
     "Body",
     "ChannelTable",
     "ColumnTable",
@@ -111,6 +113,7 @@ __all__ = [
     "Run",
     "SGSTable",
     "Scene",
+    "SheetFlow",
     "SchemeTable",
     "Vec3",
     "Wall",
@@ -258,11 +261,50 @@ class ParticleSpec:
 
 
 @scene_table
+class Bed:
+    """A sheet-flow bed (paper section 4.1; fesed.sheetflow_bed): frozen hexagonally close-packed bottom
+    layers (rows of grains along z, rows sqrt(3)/2 d apart along x: the box must tile, domain x length an
+    even number of sqrt(3)/2 d, z length a whole number of d) and mobile grains poured above them as a
+    jittered loose lattice and settled by the DEM alone under buoyant gravity (1 - rho_f/rho_s) g. Give the
+    size as count or depth. Cached as bed-<hash of every bed parameter>.npz."""
+
+    diameter: float = param("grain diameter d", "m", gt=0)
+    density: float = param("grain density rho_s", "kg/m3", gt=0)
+    frozen_layers: int = param("frozen close-packed (ABC-stacked) bottom layers (paper: 3)", "1", default=3,
+                               ge=1)
+    count: int | None = param(
+        "total number of grains, the frozen ones included (Table 1: 256,000 and 108,000); or give depth",
+        "1", default=None, ge=1, derived="from depth",
+    )
+    depth: float | None = param(
+        "bed size in diameters: count = depth x the grains of one close-packed layer of the box (the bed "
+        "depth in d at solid fraction pi/(3 sqrt 3) = 0.605; Table 1: 20 for case 1, 15 for case 2); or "
+        "give count", "1", default=None, gt=0, derived="from count",
+    )
+    seed: int = param("seed of the pour lattice's random jitter (numpy PCG64)", "1", default=1, ge=0)
+    spacing: float = param("pour lattice spacing, in diameters", "1", default=1.2, ge=1)
+    jitter: float = param("largest random displacement of a pour site per axis, in diameters", "1",
+                          default=0.1, ge=0, lt=0.5)
+    settle_time: float = param("longest DEM settling time (it stops once settled)", "s", default=0.6, gt=0)
+    settle_ke: float = param(
+        "settled once the mean translational kinetic energy per mobile grain is below settle_ke m g' d "
+        "(g' the buoyant gravity)",
+        "1", default=1e-6, gt=0,
+    )
+    cache: str = param(
+        'where the settled bed is kept as bed-<hash>.npz and found again: a folder (relative to the working '
+        'folder), "run" (the output folder) or "off"', default="meshes/beds",
+    )
+
+
+@scene_table
 class Particles:
-    """Initial particles: either a lattice or an explicit list."""
+    """Initial particles: a lattice, an explicit list or a sheet-flow bed."""
 
     lattice: Lattice | None = param("lattice fill ([particles.lattice])", default=None)
     list: tuple[ParticleSpec, ...] = param("explicit particles ([[particles.list]])", default=())
+    bed: Bed | None = param("sheet-flow bed: frozen hexagonal layers and settled grains ([particles.bed])",
+                            default=None)
     allow_overlap: bool = param("accept initially overlapping particles or walls", default=False)
 
 
@@ -318,7 +360,7 @@ _COLUMN_METADATA: dict[str, dict[str, Any]] = {
         "derived": "fluid.forcing.period / 200 (wave forcing; required with a pressure gradient)",
     },
     "closure": {
-        "doc": "turbulence closure: laminar, k-omega (Wilcox 2006) or mixing-length (van Driest)",
+        "doc": "turbulence closure: laminar, k-omega (Wilcox 2006) or mixing-length (see mixing_length)",
         "range": str(CLOSURES),
     },
     "t0": {"doc": "initial time", "units": "s"},
@@ -342,6 +384,32 @@ _COLUMN_METADATA: dict[str, dict[str, Any]] = {
     "kappa": {"doc": "von Karman constant (mixing length, wall law)", "units": "1", "range": "(0, inf)"},
     "a_plus": {"doc": "van Driest damping constant A+", "units": "1", "range": "(0, inf)"},
     "lm_max": {"doc": "cap of the mixing length", "units": "m", "range": "(0, inf)", "derived": "no cap"},
+    "mixing_length": {
+        "doc": "mixing-length closure: van-driest (smooth wall at y = 0, l = kappa y (1 - exp(-y+/A+))) or "
+        "bed-integral (a mobile bed inside the column, Drake & Calantoni 2001: l = kappa int_0^y (1 - "
+        "eps_s/eps_s_max) dy', no damping)",
+        "range": str(COLUMN_MIXING_LENGTHS),
+    },
+    "eps_s_max": {
+        "doc": "bed-integral mixing length: packed-bed solid fraction at which l stops growing",
+        "units": "1",
+        "range": "(0, 1]",
+        "derived": "the largest eps_s of the column at each step",
+    },
+    "drag_damping": {
+        "doc": "k-omega: turbulence damped by the drag of the grains (Hsu, Jenkins & Liu 2004): sink "
+        "2 beta (1 - t_mf) k / rho in k, c3_omega times it in omega; needs coupling.implicit_drag"
+    },
+    "drag_t_mf": {
+        "doc": "k-omega drag damping: fluid-grain velocity correlation t_mf (0: full damping)",
+        "units": "1",
+        "range": "[0, 1)",
+    },
+    "drag_c3_omega": {
+        "doc": "k-omega drag damping: coefficient of the omega sink (0: none; 0.2 is Hsu et al.'s C3eps = 1.2)",
+        "units": "1",
+        "range": "[0, inf)",
+    },
     "petsc_options": {
         "doc": "PETSc option overrides, full names without the dash, prefix fesed_column_momentum_ (laminar, "
         "mixing-length) or fesed_column_komega_ (k-omega), e.g. fesed_column_komega_snes_max_it = 80"
@@ -534,6 +602,28 @@ class Forcing:
 
 
 FLUID_MODES = ("channel", "column")
+#: t/T of the paper's figures 6-10 (0, 0.21, 0.71), the flow reversal 0.5, and tenths of the cycle for the
+#: profile panels of figures 3-4 (the text does not list their phases)
+SHEETFLOW_PHASES = (0.0, 0.1, 0.21, 0.3, 0.4, 0.5, 0.6, 0.71, 0.8, 0.9)
+
+
+@scene_table
+class SheetFlow:
+    """Sheet-flow outputs of a coupled scene with [particles.bed] and the wave forcing (section 4;
+    fesed.sheetflow_output.SheetFlowRecorder): transport rate q(t) of eq. 14, net rate, profiles and
+    micromechanics at phases t/T of the wave of eq. 12 (absolute time: t/T = 0 at t = 0)."""
+
+    phases: tuple[float, ...] = param(
+        "phases t/T of the phase-averaged profiles, micromechanics and force networks", "1",
+        default=SHEETFLOW_PHASES, ge=0, lt=1,
+    )
+    spin_up_periods: int = param(
+        "whole periods left out of the phase averages and of the net transport rate", "1", default=1, ge=0
+    )
+    sample_every: float | None = param(
+        "interval of the transport-rate time series q(t)", "s", default=None, gt=0,
+        derived="fluid.forcing.period / 100",
+    )
 
 
 @scene_table
@@ -621,6 +711,12 @@ class Scene:
         "CFD-DEM coupling ([coupling]; scenes with both [particles] and [fluid])",
         default=None,
         derived="the table's defaults in a coupled scene",
+    )
+    sheetflow: SheetFlow | None = param(
+        "sheet-flow outputs ([sheetflow]; coupled scenes with [particles.bed] and fluid.forcing.kind = "
+        '"wave")',
+        default=None,
+        derived="the table's defaults in a coupled scene with a bed and the wave",
     )
 
     @property
@@ -730,6 +826,13 @@ def _resolve_defaults(scene: Scene) -> Scene:
         if coupling.bandwidth is None:
             coupling = dataclasses.replace(coupling, bandwidth=6.0 * population(scene.particles).d_max)
         scene = dataclasses.replace(scene, coupling=coupling)
+        wave = scene.fluid.forcing.kind == "wave"
+        if scene.particles.bed is not None and wave and scene.sheetflow is None:
+            scene = dataclasses.replace(scene, sheetflow=SheetFlow())
+        if scene.sheetflow is not None and wave and scene.sheetflow.sample_every is None:
+            every = scene.fluid.forcing.period / 100.0
+            scene = dataclasses.replace(scene, sheetflow=dataclasses.replace(scene.sheetflow,
+                                                                             sample_every=every))
     contact, dem = scene.contact, scene.dem
     if contact.kt is None:
         contact = dataclasses.replace(contact, kt=2.0 / 7.0 * contact.kn)  # LAMMPS' default for kt = NULL

@@ -34,7 +34,7 @@ from fesed.fluid.config import (
 from fesed.schema import Interval, SceneError, fmt, out_of_range
 
 if TYPE_CHECKING:
-    from fesed.scene import Fluid, Particles, Scene, Wall
+    from fesed.scene import Domain, Fluid, Particles, Scene, Wall
 
 
 @dataclass(frozen=True)
@@ -55,8 +55,19 @@ class Population:
         return self.m_min / 2.0
 
 
-def population(p: Particles) -> Population:
-    """Summary of the initial particles of ``p`` (zeros when there are none)."""
+def population(p: Particles, domain: Domain | None = None) -> Population:
+    """Summary of the initial particles of ``p`` (zeros when there are none). A sheet-flow bed's count
+    follows from the box (``domain``; without it the count is 0, the sizes and densities are right)."""
+    if p.bed is not None:
+        b = p.bed
+        n = 0
+        if domain is not None:
+            from fesed.sheetflow_bed import hex_grid, total_count
+
+            lx, lz = domain.hi[0] - domain.lo[0], domain.hi[2] - domain.lo[2]
+            n = total_count(hex_grid(lx, lz, b.diameter), b.count, b.depth) if lx > 0 and lz > 0 else 0
+        m = b.density * math.pi / 6.0 * b.diameter**3
+        return Population(n, b.diameter, b.diameter, m, b.density, b.density, 0.0)
     if p.lattice is not None:
         lat = p.lattice
         d, rho = np.array([lat.diameter]), np.array([lat.density])
@@ -89,7 +100,7 @@ def max_speed(scene: Scene) -> float:
     Ten times the largest speed the scene's energy allows one particle (initial speed plus a fall across
     the largest box extent), but no more than moving 0.1 radius per step, which no resolved contact allows.
     """
-    pop = population(scene.particles)
+    pop = population(scene.particles, scene.domain)
     # 1 - rho_f/rho_s is monotonic in rho_s: net gravity is strongest for the lightest or the heaviest grain
     g = max(float(np.linalg.norm(effective_gravity(scene, rho))) for rho in (pop.rho_min, pop.rho_max))
     extent = float(max(np.subtract(scene.domain.hi, scene.domain.lo)))
@@ -112,6 +123,7 @@ def check_scene(scene: Scene) -> list[str]:
         errs += fluid
         if scene.particles is not None and not (errs or fluid):
             errs += _check_coupling(scene)
+    errs += _check_sheetflow(scene)
     if scene.coupling is not None and (scene.particles is None or scene.fluid is None):
         missing = "[particles]" if scene.particles is None else "[fluid]"
         errs.append(
@@ -119,6 +131,38 @@ def check_scene(scene: Scene) -> list[str]:
             f"or add {missing}"
         )
     return errs
+
+
+def _check_sheetflow(scene: Scene) -> list[str]:
+    """[sheetflow] belongs to a coupled scene with a bed and the wave; its phases are distinct."""
+    sf = scene.sheetflow
+    if sf is None:
+        return []
+    errs, missing = [], []
+    if scene.particles is None or scene.particles.bed is None:
+        missing.append("[particles.bed]")
+    if scene.fluid is None or scene.fluid.forcing.kind != "wave":
+        missing.append('fluid.forcing.kind = "wave"')
+    if missing:
+        errs.append(f"[sheetflow] records the sheet flow of a coupled scene with [particles.bed] and the "
+                    f"wave forcing; this scene lacks {' and '.join(missing)}: remove [sheetflow] or add them")
+    if not sf.phases:
+        errs.append("sheetflow.phases = []: give at least one phase t/T in [0, 1)")
+    elif len(set(sf.phases)) != len(sf.phases):
+        errs.append(f"sheetflow.phases = {list(sf.phases)}: each phase once")
+    return errs
+
+
+def explicit_drag_limit(law: str, d: float, rho_s: float, rho_f: float, mu_f: float,
+                        eps_s: float = 0.6) -> float:
+    """Largest fluid time step [s] at which explicit drag feedback is stable in a bed of solid fraction
+    eps_s: 2 rho_f eps_f / beta, beta = eps_s K / V_p the drag coefficient per unit volume [kg/(m^3 s)]
+    (K of the drag law at creeping slip; section 3 of fesed.coupling)."""
+    from fesed.closures import drag_law
+
+    K = drag_law(law)(d, 1e-6, 1.0 - eps_s, rho_f, mu_f)
+    beta = eps_s * K / (math.pi / 6.0 * d**3)
+    return 2.0 * rho_f * (1.0 - eps_s) / beta
 
 
 def _check_coupling(scene: Scene) -> list[str]:
@@ -185,6 +229,20 @@ def _check_coupling(scene: Scene) -> list[str]:
             out_of_range("run.output_every", scene.run.output_every, Interval(dt_f), "s",
                          f"outputs come at fluid steps (fluid.{mode}.dt)")
         )
+    bed = scene.particles.bed
+    if bed is not None and c.drag in DRAG_LAWS and not c.implicit_drag:
+        rho_f = cfg.rho if mode == "column" else cfg.fluid.rho
+        nu = cfg.nu if mode == "column" else cfg.fluid.nu
+        limit = explicit_drag_limit(c.drag, bed.diameter, bed.density, rho_f, rho_f * nu)
+        if dt_f > limit:
+            errs.append(out_of_range(
+                f"fluid.{mode}.dt", dt_f, Interval(0.0, limit, lo_open=True), "s",
+                "with explicit drag the settled bed (eps_s ~ 0.6) is unstable above 2 rho_f eps_f / beta; "
+                "set coupling.implicit_drag = true (1DV column) or a smaller step"))
+    every = scene.sheetflow.sample_every if scene.sheetflow is not None else None
+    if every is not None and every < dt_f * (1 - 1e-9):
+        errs.append(out_of_range("sheetflow.sample_every", scene.sheetflow.sample_every, Interval(dt_f), "s",
+                                 f"samples come at fluid steps (fluid.{mode}.dt)"))
     return errs
 
 
@@ -218,7 +276,7 @@ def _check_name(scene: Scene) -> list[str]:
 
 def _check_domain(scene: Scene) -> list[str]:
     dom, errs = scene.domain, []
-    pop = population(scene.particles)
+    pop = population(scene.particles, scene.domain)
     for ax in range(3):
         length = dom.hi[ax] - dom.lo[ax]
         if length <= 0:
@@ -251,9 +309,76 @@ def _check_walls(scene: Scene) -> list[str]:
 
 def _check_particles(scene: Scene) -> list[str]:
     p = scene.particles
-    if (p.lattice is None) == (not p.list):
-        return ["particles: give exactly one of [particles.lattice] or [[particles.list]]"]
+    if (p.lattice is not None) + bool(p.list) + (p.bed is not None) != 1:
+        return ["particles: give exactly one of [particles.lattice], [[particles.list]] or [particles.bed]"]
+    if p.bed is not None:
+        return _check_bed(scene)
     return _check_lattice(scene) if p.lattice is not None else _check_list(scene)
+
+
+def _check_bed(scene: Scene) -> list[str]:
+    """A sheet-flow bed (fesed.sheetflow_bed): a periodic box that the frozen close-packed layers tile, a
+    size (count or depth) above the frozen layers, a pour lattice without overlaps that fits the box."""
+    from fesed.sheetflow_bed import GEOMETRY_TOL, ROW, frozen_top, hex_grid, pour_height, total_count
+
+    b, dom, errs = scene.particles.bed, scene.domain, []
+    d = b.diameter
+    if tuple(dom.periodic) != (True, False, True):
+        errs.append(f"domain.periodic = {[bool(v) for v in dom.periodic]}: a sheet-flow bed "
+                    f"([particles.bed]) needs a box periodic in x and z, walled in y: use [true, false, true]")
+    lx, lz = dom.hi[0] - dom.lo[0], dom.hi[2] - dom.lo[2]
+    grid = hex_grid(lx, lz, d)
+    if grid.x_error > GEOMETRY_TOL:
+        fit = grid.n_rows * ROW * d
+        errs.append(
+            f"domain x length hi[0] - lo[0] = {fmt(lx)} m: the frozen close-packed layers of "
+            f"particles.bed.diameter = {fmt(d)} m tile the periodic box only for an even number of row "
+            f"spacings sqrt(3)/2 d = {fmt(ROW * d)} m; nearest: {grid.n_rows} rows = {fmt(fit)} m (set "
+            f"domain.hi[0] = {fmt(dom.lo[0] + fit)})"
+        )
+    if grid.z_error > GEOMETRY_TOL:
+        fit = grid.n_per_row * d
+        errs.append(
+            f"domain z length hi[2] - lo[2] = {fmt(lz)} m: the frozen close-packed layers tile the periodic "
+            f"box only for a whole number of particles.bed.diameter = {fmt(d)} m; nearest: {grid.n_per_row} "
+            f"grains = {fmt(fit)} m (set domain.hi[2] = {fmt(dom.lo[2] + fit)})"
+        )
+    if (b.count is None) == (b.depth is None):
+        errs.append("particles.bed: give exactly one of particles.bed.count (total grains) or "
+                    "particles.bed.depth (bed depth in diameters)")
+    if b.spacing < 1.0 + 2.0 * b.jitter:
+        errs.append(out_of_range("particles.bed.spacing", b.spacing, Interval(1.0 + 2.0 * b.jitter), "1",
+                                 "the pour lattice needs spacing >= 1 + 2 particles.bed.jitter (diameters) "
+                                 "so that no poured grains overlap"))
+    if not b.cache:
+        errs.append('particles.bed.cache = "": give a folder, "run" (the output folder) or "off"')
+    if errs:
+        return errs
+    n_frozen = b.frozen_layers * grid.per_layer
+    n = total_count(grid, b.count, b.depth)
+    if n <= n_frozen:
+        key, value = ("count", b.count) if b.count is not None else ("depth", b.depth)
+        need = n_frozen + 1 if key == "count" else (n_frozen + 1) / grid.per_layer
+        errs.append(out_of_range(
+            f"particles.bed.{key}", value, Interval(need), "1",
+            f"the bed must hold more than its {b.frozen_layers} frozen layers of {grid.per_layer} grains "
+            f"({n_frozen} grains, {grid.n_rows} rows x {grid.n_per_row} along z)"))
+        return errs
+    top = pour_height(n - n_frozen, grid.n_rows * ROW * d, grid.n_per_row * d, d, b.frozen_layers, b.spacing,
+                      b.jitter, dom.lo[1])
+    if top > dom.hi[1]:
+        errs.append(
+            f"particles.bed: the pour lattice of {n - n_frozen} mobile grains (spacing {fmt(b.spacing)} d) "
+            f"reaches y = {fmt(top)} m, above domain.hi[1] = {fmt(dom.hi[1])} m: raise the box or lower "
+            f"particles.bed.count / depth or spacing"
+        )
+    for w, wall in enumerate(scene.walls):
+        n_w = np.asarray(wall.normal) / np.linalg.norm(wall.normal)
+        if abs(abs(n_w[1]) - 1.0) > 1e-12 or (n_w[1] > 0 and wall.point[1] > dom.lo[1] + 1e-12 * d) or (
+                n_w[1] < 0 and wall.point[1] < frozen_top(d, b.frozen_layers, dom.lo[1]) + d):
+            errs.append(f"walls[{w}] cuts the sheet-flow bed: with [particles.bed] only horizontal walls at "
+                        f"or below the domain bottom (normal +y) or above the bed (normal -y) are allowed")
+    return errs
 
 
 def _wall_distance(wall: Wall, x: np.ndarray) -> np.ndarray:
@@ -279,8 +404,8 @@ def _check_lattice(scene: Scene) -> list[str]:
         elif first[ax] < dom.lo[ax] or last[ax] > dom.hi[ax]:
             errs.append(
                 f"particles.lattice: particles reach {'xyz'[ax]} = [{fmt(first[ax])}, {fmt(last[ax])}] m "
-                f"(origin, counts, spacing, jitter), outside the domain [{fmt(dom.lo[ax])}, "
-                f"{fmt(dom.hi[ax])}] m"
+                f"(origin = [{', '.join(fmt(float(o)) for o in lat.origin)}] m, counts, spacing, jitter), outside the "
+                f"domain [{fmt(dom.lo[ax])}, {fmt(dom.hi[ax])}] m"
             )
     min_spacing = lat.diameter + 2.0 * lat.jitter
     if lat.spacing < min_spacing * (1 - 1e-9) and not allow:
@@ -395,7 +520,7 @@ class Derived:
 
 def derive(scene: Scene) -> Derived:
     """Step counts, t_c and the warnings of a valid scene (dt above t_c/50, rounding of t_end, ...)."""
-    pop, dt = population(scene.particles), scene.dem.dt
+    pop, dt = population(scene.particles, scene.domain), scene.dem.dt
     t_c = scene_contact_time(scene)
     nsteps = max(1, round(scene.run.t_end / dt))
     output_steps = max(1, round(scene.run.output_every / dt))
@@ -645,9 +770,10 @@ def active_models(fl: Fluid, cfg: ChannelConfig | ColumnConfig) -> dict:
         }
     closure = cfg.closure
     if closure == "k-omega":
-        closure += " (Wilcox 2006" + (", low-Re" if cfg.low_re else "") + ")"
+        closure += (" (Wilcox 2006" + (", low-Re" if cfg.low_re else "")
+                    + (", drag damping" if cfg.drag_damping else "") + ")")
     elif closure == "mixing-length":
-        closure += " (van Driest)"
+        closure += " (bed integral)" if cfg.mixing_length == "bed-integral" else " (van Driest)"
     turb = f", P{cfg.turbulence_degree} (k, ln omega)" if cfg.closure == "k-omega" else ""
     return {
         "fluid_mode": "column",

@@ -236,6 +236,8 @@ def type_text(tp: Any) -> str:
     if get_origin(tp) is tuple:
         args = get_args(tp)
         item = {float: "numbers", int: "integers", bool: "booleans"}.get(args[0], "values")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"an array of {item}"
         return f"an array of {len(args)} {item}"
     return {float: "a number", int: "an integer", bool: "a boolean (true or false)", str: "a string"}[tp]
 

@@ -93,6 +93,8 @@ def format_summary(summary: dict) -> str:
         )
     elif col:
         lines.append("  collision: the particles never touched")
+    if summary.get("checkpoints"):
+        lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
     if summary.get("blow_up"):
         lines.append(f"  {summary['blow_up']['message']}")
     if summary.get("error"):
@@ -101,3 +103,15 @@ def format_summary(summary: dict) -> str:
     extra = f"{snaps['count']} snapshots in {snaps['pvd']}, " if snaps.get("count") else ""
     lines.append(f"  output: {summary['out_dir']} ({extra}summary.json)")
     return "\n".join(lines)
+
+
+def format_checkpoints(ck: dict) -> str:
+    """One line on a run's checkpoints (summary.json ``checkpoints``)."""
+    if not ck.get("last"):
+        return f"checkpoints: none written (every {ck['every_s']:.4g} s)"
+    restarts = f", {len(ck['restarts'])} restart(s)" if ck.get("restarts") else ""
+    return (
+        f"checkpoints: {ck['written']} written (every {ck['every_s']:.4g} s, {ck['bytes'] / 1e6:.3g} MB, "
+        f"{ck['write_seconds_total']:.3g} s in all{restarts}), last {ck['last']} at "
+        f"t = {ck['last_time_s']:.6g} s"
+    )

@@ -74,3 +74,8 @@ class ParticleSeries:
         self.entries.append((float(time), name))
         write_pvd(self.pvd_path, self.entries)
         return path
+
+    def record(self, time: float) -> None:
+        """Count the snapshot at ``time`` (s) that another MPI rank wrote, so that every rank's ``entries``
+        name the same files."""
+        self.entries.append((float(time), f"{self.basename}_{len(self.entries):06d}.vtu"))

@@ -29,8 +29,26 @@ source terms (production, destruction, cross diffusion, limiter); only the on/of
 in the residual, may be evaluated at another state (``switch_state``, the solver uses the previous level),
 which keeps Newton from cycling between the two branches.
 
+Grains in the column (two-phase k-omega): the equations above are already the eps_f-weighted ones (the
+fluid-phase form of Hsu, Jenkins & Liu 2004, Proc. R. Soc. A 460:2223, eq. for k; Amoudry 2008); with
+``drag`` the drag of the grains adds the turbulence sink of Hsu et al. (2004)::
+
+    d(eps k)/dt     = ... - 2 beta (1 - t_mf) k / rho
+    d(eps omega)/dt = ... - c3_omega 2 beta (1 - t_mf) omega / rho
+
+beta the drag coefficient per unit mixture volume [kg/(m^3 s)] (the fluid feels beta (U_s - u)), t_mf the
+correlation of the fluid and grain velocity fluctuations (t_mf = 0: the grains do not follow the eddies,
+full damping). The k sink is the work of the fluctuating drag, beta <u'.(u' - u_s')> = 2 beta k (1 - t_mf)
+per unit mixture volume, so in a uniform field without production k decays at 2 beta (1 - t_mf)/(rho eps).
+The omega term is the image of Hsu et al.'s epsilon sink C3eps (eps/k) 2 beta (1 - t_mf) k / rho under
+omega = eps/(beta* k): c3_omega = C3eps - 1 (C3eps = 1.2: c3_omega = 0.2); c3_omega = 0 leaves omega alone,
+so nu_t = k/omega decays with k (the strongest damping). In the log form the omega term is the source
+c3_omega 2 beta (1 - t_mf)/rho of the W residual.
+
 Mixing length with van Driest damping: nu_t = l^2 |du/dy|, l = min(kappa y (1 - exp(-y+ / A+)), l_max),
-y+ = y u_tau / nu.
+y+ = y u_tau / nu. Over a mobile bed (Drake & Calantoni 2001, J. Geophys. Res. 106(C9):19859, the
+1DV-DEM sheet-flow model): l = kappa int_0^y (1 - eps_s/eps_s,max) dy' (computed by
+fesed.column.mixing.bed_integral_mixing_length, passed here as a Function), no damping.
 """
 from __future__ import annotations
 
@@ -101,7 +119,7 @@ def eddy_viscosity_k_omega(k, omega, dudy, nu, c: Wilcox2006 = WILCOX2006):
 
 
 def k_omega_residuals(k, W, phi, psi, dudy, hist, eps, nu, dt, coeffs, c: Wilcox2006 = WILCOX2006,
-                      switch_state=None):
+                      switch_state=None, drag=None):
     """Residuals of the k and log(omega) equations (forms in phi and psi; add them to the momentum form).
 
     Args:
@@ -115,6 +133,8 @@ def k_omega_residuals(k, W, phi, psi, dudy, hist, eps, nu, dt, coeffs, c: Wilcox
         c: coefficients (Wilcox2006 or WILCOX2006_LOW_RE).
         switch_state: (k_s, W_s) at which the cross-diffusion switch sigma_d (a jump in the residual) is
             evaluated, e.g. the previous time level so that Newton sees a smooth residual; None: (k, W).
+        drag: None, or (s, c3_omega): s = beta (1 - t_mf) / rho [1/s] (UFL) and c3_omega [-], the drag sink
+            of the module docstring (2 s k in the k equation, 2 c3_omega s omega in the omega equation).
     Returns:
         (R_k, R_W), two UFL forms.
     """
@@ -139,6 +159,11 @@ def k_omega_residuals(k, W, phi, psi, dudy, hist, eps, nu, dt, coeffs, c: Wilcox
     r_w = ((bdf(coeffs, e, e_n, e_nm1, dt) + e * bdf(coeffs, W, W_n, W_nm1, dt)) * psi
            + e * d_w * dWdy * psi.dx(0)
            - e * (d_w * dWdy**2 + source_w) * psi) * ufl.dx
+    if drag is not None:  # Hsu, Jenkins & Liu (2004): turbulence damped by the drag of the grains
+        s_drag, c3 = drag
+        r_k = r_k + 2.0 * s_drag * k * phi * ufl.dx          # linear in k: also pushes k < 0 back to 0
+        if c3 != 0.0:
+            r_w = r_w + 2.0 * c3 * s_drag * psi * ufl.dx      # (c3 2 s omega) / omega, the log form
     return r_k, r_w
 
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Mapping, Optional, Union
 
 CLOSURES = ("laminar", "k-omega", "mixing-length")
+MIXING_LENGTHS = ("van-driest", "bed-integral")
 STARTS = ("auto", "laminar-periodic", "rest", "wall-law")
 
 
@@ -45,6 +46,20 @@ class ColumnConfig:
     kappa: float = 0.41              #: von Karman constant (mixing length) [-]
     a_plus: float = 26.0             #: van Driest damping constant A+ [-]
     lm_max: Optional[float] = None   #: cap of the mixing length [m]; None: no cap
+    #: mixing-length closure: "van-driest" (smooth wall at y = 0: l = kappa y (1 - exp(-y+/A+))) or
+    #: "bed-integral" (a mobile bed inside the column, Drake & Calantoni 2001: l = kappa int_0^y
+    #: (1 - eps_s/eps_s_max) dy', the integrand clipped to [0, 1], eps_s = 1 - eps_f from the coupling;
+    #: zero in the packed bed, kappa (y - y_bed) well above it; no van Driest damping)
+    mixing_length: str = "van-driest"
+    #: bed-integral mixing length: the packed-bed solid fraction eps_s_max [-] at which l stops growing;
+    #: None: the largest eps_s of the column at each step
+    eps_s_max: Optional[float] = 0.6
+    #: k-omega with grains: the drag sink of the fluid turbulence (Hsu, Jenkins & Liu 2004), in the
+    #: eps_f-weighted equations - 2 beta (1 - t_mf) k / rho in k and - c3_omega 2 beta (1 - t_mf) omega / rho
+    #: in omega; beta the coupling's drag coefficient field (needs ColumnSolver(implicit_drag=True))
+    drag_damping: bool = False
+    drag_t_mf: float = 0.0           #: t_mf, fluid-grain velocity correlation [-]; 0: full damping
+    drag_c3_omega: float = 0.0       #: c3_omega [-]; 0: no omega term (Hsu et al.'s k-eps C3eps = 1.2 is 0.2)
     #: PETSc option overrides, full names without the dash: prefixes fesed_column_momentum_ (laminar,
     #: mixing length) and fesed_column_komega_ (k-omega), e.g. {"fesed_column_komega_snes_max_it": 80}
     petsc_options: Mapping[str, object] = field(default_factory=dict)
@@ -82,6 +97,20 @@ class ColumnConfig:
                 _fail(name, getattr(self, name), ">= 0" if name == "ks" else "> 0")
         if self.lm_max is not None:
             _positive(self, "lm_max")
+        if self.mixing_length not in MIXING_LENGTHS:
+            _fail("mixing_length", self.mixing_length, " | ".join(MIXING_LENGTHS))
+        if self.eps_s_max is not None:
+            _finite(self, "eps_s_max")
+            if not 0.0 < self.eps_s_max <= 1.0:
+                _fail("eps_s_max", self.eps_s_max, "0 < eps_s_max <= 1, or None (the field's maximum)")
+        if not isinstance(self.drag_damping, bool):
+            _fail("drag_damping", self.drag_damping, "True | False")
+        _finite(self, "drag_t_mf")
+        if not 0.0 <= self.drag_t_mf < 1.0:
+            _fail("drag_t_mf", self.drag_t_mf, "0 <= drag_t_mf < 1")
+        _finite(self, "drag_c3_omega")
+        if self.drag_c3_omega < 0.0:
+            _fail("drag_c3_omega", self.drag_c3_omega, ">= 0")
 
     def _check_forcing(self):
         if self.period is not None:

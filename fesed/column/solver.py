@@ -15,6 +15,12 @@ The coupling sets ``eps_f`` (fluid fraction) and ``F_fp`` (force density on the 
 ``implicit_drag=True`` also ``beta`` (averaged drag coefficient [kg/(m^3 s)]) and ``beta_U_s`` (beta times the
 particle x velocity [kg/(m^2 s^2)]), which enter the operator as + (beta u - beta_U_s)/rho (forms.column);
 the laminar operator is refactorised when beta changes, as for eps_f.
+
+Grains inside the column (sheet flow): ``mixing_length = "bed-integral"`` recomputes the mixing length
+l(y) = kappa int_0^y (1 - eps_s/eps_s_max) dy' (Drake & Calantoni 2001; fesed.column.mixing) from the
+eps_f set for the step, before each solve (a P2 Function ``l_m``, exact where the clip of the integrand
+does not fall inside a cell); k-omega with ``drag_damping`` adds the drag sink of the turbulence
+(Hsu, Jenkins & Liu 2004; forms.turbulence) with the beta set for the step (needs implicit_drag=True).
 """
 from __future__ import annotations
 
@@ -31,6 +37,7 @@ import dolfinx.fem as fem
 
 from fesed.column.config import ColumnConfig
 from fesed.column.mesh import BED, TOP, first_cell_height, graded_interval
+from fesed.column.mixing import bed_integral_mixing_length
 from fesed.column.reference import free_stream, reichardt_u_plus, stokes_layer
 from fesed.column.subsolve import LinearSubSolve, NewtonSubSolve, SubSolveError
 from fesed.forms.column import BDF1, BDF2, momentum_residual, point_value, wall_shear_rate
@@ -72,6 +79,9 @@ class ColumnSolver:
     def __init__(self, config: ColumnConfig, comm: MPI.Comm = MPI.COMM_SELF, implicit_drag: bool = False):
         self.config = cfg = config
         self.implicit_drag = bool(implicit_drag)
+        if cfg.closure == "k-omega" and cfg.drag_damping and not self.implicit_drag:
+            raise ValueError("ColumnConfig.drag_damping = True needs the drag coefficient field beta: build "
+                             "ColumnSolver(..., implicit_drag=True) ([coupling] implicit_drag = true)")
         self.comm = comm
         self.dt = cfg.time_step
         self.mesh, self.facet_tags = graded_interval(comm, cfg.H, cfg.n_cells, cfg.grading)
@@ -114,6 +124,13 @@ class ColumnSolver:
             self.beta = fem.Function(self.Q, name="beta")
             self.beta_U_s = fem.Function(self.Q, name="beta_U_s")
         self._beta_solved = None
+        self.l_m = None  # bed-integral mixing length [m] (P2), recomputed from eps_f before each solve
+        if cfg.closure == "mixing-length" and cfg.mixing_length == "bed-integral":
+            self.l_m = fem.Function(fem.FunctionSpace(self.mesh, ("Lagrange", 2)), name="l_m")
+            self._lm_y = self.l_m.function_space.tabulate_dof_coordinates()[:, 0].copy()
+            self._eps_y = self.Q.tabulate_dof_coordinates()[:, 0].copy()
+            self._lm_eps = None
+            self._update_mixing_length()
         c = lambda v: fem.Constant(self.mesh, PETSc.ScalarType(v))  # noqa: E731
         self._dt, self._G, self._u_tau = c(self.dt), c(0.0), c(0.0)
         self._nu, self._rho = c(self.config.nu), c(self.config.rho)  # constants: one compiled form for all
@@ -132,15 +149,23 @@ class ColumnSolver:
             u_nm1, k_nm1, W_nm1 = ufl.split(self.w_nm1)
             coef = WILCOX2006_LOW_RE if cfg.low_re else WILCOX2006
             nu_t = eddy_viscosity_k_omega(k, ufl.exp(W), u.dx(0), nu, coef)
+            damping = None
+            if cfg.drag_damping:  # Hsu, Jenkins & Liu (2004) drag sink, beta at t + dt from the coupling
+                damping = (self.beta * (1.0 - cfg.drag_t_mf) / self._rho, cfg.drag_c3_omega)
             r_k, r_w = k_omega_residuals(k, W, phi, psi, u.dx(0), ((k_n, W_n), (k_nm1, W_nm1)), eps, nu,
-                                         self._dt, self._coeffs, coef, switch_state=(k_n, W_n))
+                                         self._dt, self._coeffs, coef, switch_state=(k_n, W_n),
+                                         drag=damping)
             extra = r_k + r_w
             self._nu_t_state = eddy_viscosity_k_omega(k_n, ufl.exp(W_n), u_n.dx(0), nu, coef)
         else:
             u, v = self.w, ufl.TestFunction(self.W)
             u_n, u_nm1 = self.w_n, self.w_nm1
             extra = 0
-            if cfg.closure == "mixing-length":
+            if cfg.closure == "mixing-length" and self.l_m is not None:  # Drake & Calantoni (2001)
+                lm = self.l_m if cfg.lm_max is None else ufl.min_value(self.l_m, cfg.lm_max)
+                nu_t = eddy_viscosity_mixing_length(u.dx(0), lm)
+                self._nu_t_state = eddy_viscosity_mixing_length(self.w_n.dx(0), lm)
+            elif cfg.closure == "mixing-length":
                 y = ufl.SpatialCoordinate(mesh)[0]
                 lm = van_driest_mixing_length(y, self._u_tau, nu, cfg.kappa, cfg.a_plus, cfg.lm_max)
                 nu_t = eddy_viscosity_mixing_length(u.dx(0), lm)
@@ -278,6 +303,52 @@ class ColumnSolver:
         self._sync_u()
         self._u_tau_hist = [math.sqrt(abs(self.config.nu * self.wall_shear_rate()))] * 2
 
+    # ---- checkpoint --------------------------------------------------------------------------------
+    _STATE_FUNCTIONS = ("w", "w_n", "w_nm1", "u", "eps_f", "_eps_n", "_eps_nm1", "F_fp", "beta", "beta_U_s")
+
+    def get_state(self) -> dict:
+        """Copies of the time-stepping state (the unknowns at t, t - dt, the coefficients of the last
+        step, the BDF order, the friction-velocity history, counters) for :meth:`set_state`."""
+        out = {name: getattr(self, name).x.array.copy() for name in self._STATE_FUNCTIONS
+               if getattr(self, name) is not None}
+        out["ln_omega_bc"] = self._w_bc.x.array.copy() if hasattr(self, "_w_bc") else None
+        out["eps_solved"] = None if self._eps_solved is None else self._eps_solved.copy()
+        out["beta_solved"] = None if self._beta_solved is None else self._beta_solved.copy()
+        out.update(t=self.t, step_count=self.step_count, levels=self._levels, dt=self.dt,
+                   u_tau_hist=list(self._u_tau_hist), timings=dict(self.timings),
+                   iterations=self._sub.iterations, retries=getattr(self._sub, "retries", 0),
+                   assemblies=getattr(self._sub, "assemblies", 0))
+        return out
+
+    def set_state(self, state: dict) -> None:
+        """Continue from ``get_state()`` of a solver built from the same configuration. The laminar
+        operator is refactorised at the next step (the same matrix, so the same factors). If the saved
+        dt differs from this solver's, the next step is a BDF1 start from the state at t."""
+        for name in self._STATE_FUNCTIONS:
+            f = getattr(self, name)
+            if f is not None:
+                if f.x.array.shape != state[name].shape:
+                    raise ValueError(f"ColumnSolver.set_state: {name} has {state[name].shape[0]} dofs, this "
+                                     f"solver {f.x.array.shape[0]}; build it from the same configuration")
+                f.x.array[:] = state[name]
+        if state.get("ln_omega_bc") is not None and hasattr(self, "_w_bc"):
+            self._w_bc.x.array[:] = state["ln_omega_bc"]
+        self._eps_solved, self._beta_solved = state["eps_solved"], state["beta_solved"]
+        self._matrix_key = None
+        self._sub.stale = True
+        self.t, self.step_count = float(state["t"]), int(state["step_count"])
+        self._levels = int(state["levels"])
+        self._u_tau_hist = [float(v) for v in state["u_tau_hist"]]
+        self.timings.update(state.get("timings", {}))
+        self._sub.iterations = int(state.get("iterations", 0))
+        for name in ("retries", "assemblies"):
+            if hasattr(self._sub, name):
+                setattr(self._sub, name, int(state.get(name, 0)))
+        if float(state["dt"]) != self.dt:
+            self.w_nm1.x.array[:] = self.w_n.x.array
+            self._eps_nm1.x.array[:] = self._eps_n.x.array
+            self._levels = 1
+
     # ---- time stepping -----------------------------------------------------------------------------
     def _forcing(self, coeffs) -> float:
         """(1/rho) dp/dx for the step to t + dt [m/s^2]."""
@@ -295,6 +366,16 @@ class ColumnSolver:
         self._u_tau.value = u_tau
         if cfg.closure == "k-omega" and cfg.ks > 0.0:
             self._w_bc.x.array[:] = math.log(self.omega_wall(u_tau))
+
+    def _update_mixing_length(self) -> None:
+        """l_m from the eps_f now set (the step's), when it changed (fesed.column.mixing)."""
+        eps_f = self.eps_f.x.array
+        if self._lm_eps is not None and np.array_equal(self._lm_eps, eps_f):
+            return
+        cfg = self.config
+        self.l_m.x.array[:] = bed_integral_mixing_length(self._eps_y, 1.0 - eps_f, self._lm_y, cfg.kappa,
+                                                         cfg.eps_s_max)
+        self._lm_eps = eps_f.copy()
 
     def omega_wall(self, u_tau: float) -> float:
         """Wall-node value of omega [1/s] for the rough wall (ks > 0): Wilcox's (2006) u_tau^2 S_R / nu,
@@ -323,6 +404,8 @@ class ColumnSolver:
             const.value = a
         self._G.value = self._forcing(coeffs)
         self._wall_values()
+        if self.l_m is not None:
+            self._update_mixing_length()
         if isinstance(self._sub, LinearSubSolve):
             key = (coeffs, self.dt)
             changed = key != getattr(self, "_matrix_key", None) or not np.array_equal(self._eps_solved,
@@ -428,7 +511,8 @@ class ColumnSolver:
     def profile(self, name: str = "ux"):
         """(y, values) at the cell centres, sorted by height (collective, gathered on every rank).
 
-        name: "ux" [m/s], "k" [m^2/s^2], "omega" [1/s], "nu_t" [m^2/s], "eps_f" [-] or "F_fp" [N/m^3].
+        name: "ux" [m/s], "k" [m^2/s^2], "omega" [1/s], "nu_t" [m^2/s], "eps_f" [-], "F_fp" [N/m^3],
+        "beta" [kg/(m^3 s)] (implicit drag) or "l_m" [m] (bed-integral mixing length).
         """
         cells, ends = self._cells_and_midpoints()
         y = ends.mean(axis=1)
@@ -443,7 +527,7 @@ class ColumnSolver:
         elif name == "nu_t":
             vals = (np.zeros(y.size) if self._nu_t_expr is None
                     else self._nu_t_expr.eval(cells).reshape(-1))
-        elif name in ("eps_f", "F_fp"):
+        elif name in ("eps_f", "F_fp") or (name in ("beta", "l_m") and getattr(self, name) is not None):
             vals = _eval(getattr(self, name), pts, cells)
         else:
             raise ValueError(f"profile: unknown field {name!r} for closure {self.config.closure!r}")

@@ -31,12 +31,17 @@ from fesed.scene import (
 
 BUILTINS = ["bed-settle", "two-sphere-collision"]
 # every built-in, in the order `fesed scenes` lists them (fluid ones: test_fesed_fluid_*.py, coupled ones:
-# test_fesed_coupled_*.py)
+# test_fesed_coupled_*.py, sheet-flow ones: tests/sheetflow/)
 ALL_BUILTINS = [
     "bed-settle",
     "channel-les",
     "fluidized-bed",
     "settling-grain",
+    "sheetflow-case1",
+    "sheetflow-case1-small",
+    "sheetflow-case2",
+    "sheetflow-case2-small",
+    "sheetflow-mini",
     "stokes-layer",
     "stokes-layer-1dv",
     "two-sphere-collision",

@@ -1,0 +1,368 @@
+"""Checkpoints of a run and restarting from them (``fesed run --checkpoint-every T``, ``--restart DIR``).
+
+A checkpoint is the complete state of a run at the end of a step: for DEM, fluid and coupled runs
+whatever their next step reads (the DEM's rows, pending forces, Verlet list with its reference
+positions, ghosts and tangential contact history keyed by particle id; the fluid's unknowns and BDF
+levels, k-omega fields included; the coupling's last forces, drag coefficients and history) and what the
+run has gathered (profiles, samples, snapshot list, counters, timers) and NumPy's global random state
+(no random numbers are drawn after set-up; the lattice jitter comes from ``run.seed``). Restarting
+builds the run from its ``scene.toml`` and loads that state, so the neighbour list is rebuilt at the
+same steps and every sum is taken in the same order: a serial run interrupted and restarted ends, bit
+for bit, where the uninterrupted run ends (tests/checkpoint).
+
+On disk, in the run's folder::
+
+    checkpoints/ckpt-000007/meta.json    time, step, scene, the state's tree (JSON: floats exact)
+    checkpoints/ckpt-000007/state.npz    the state's arrays (uncompressed)
+
+Writing is atomic: the files go to ``ckpt-000008.partial``, are flushed to disk, then the folder is
+renamed to ``ckpt-000008``, and only then is ``ckpt-000007`` removed; a crash at any moment leaves the
+last complete checkpoint (a ``.partial`` folder is never read and is cleared by the next write).
+
+A restart may change only what leaves the physics alone (:data:`RESTART_KEYS`: the end time, the output
+interval and switches, threads, the blow-up bound) and the time steps (``dem.dt``, ``fluid.column.dt``;
+the checkpoint's time must be a multiple of the new step; a changed fluid step restarts BDF2 at order
+1), which is how a run that blew up goes on with a smaller step from its last good checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+import shutil
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fesed import __version__
+from fesed.schema import fmt
+
+CHECKPOINT_DIR = "checkpoints"
+FORMAT = 1
+_NAME = re.compile(r"ckpt-(\d{6})")
+
+# keys a restart may change (besides the time steps): none of them changes the state's evolution
+RESTART_KEYS = (
+    "run.t_end",
+    "run.output_every",
+    "run.progress",
+    "description",
+    "dem.threads",
+    "dem.max_speed",
+    "coupling.threads",
+    "output.particles",
+    "output.fields",
+    "output.plots",
+)
+STEP_KEYS = ("dem.dt", "fluid.column.dt")
+
+
+class CheckpointError(RuntimeError):
+    """No usable checkpoint, or one that does not fit the run; the message names the folder or file."""
+
+
+@dataclasses.dataclass
+class Restart:
+    """A checkpoint read back: its folder, its meta data and the run's state tree."""
+
+    path: Path
+    meta: dict
+    state: dict
+
+    @property
+    def run_dir(self) -> Path:
+        return self.path.parent.parent
+
+
+# ------------------------------------------------------------------------------------------ the tree
+def pack(tree: Any, arrays: dict | None = None) -> tuple[Any, dict[str, np.ndarray]]:
+    """``tree`` (dicts with string keys, lists, tuples, arrays, numbers, strings, None) as a JSON tree in
+    which every array is replaced by ``{"__nd__": name}``, and the arrays by name."""
+    arrays = {} if arrays is None else arrays
+    if isinstance(tree, np.ndarray):
+        name = f"a{len(arrays)}"
+        arrays[name] = np.ascontiguousarray(tree)
+        return {"__nd__": name}, arrays
+    if isinstance(tree, dict):
+        out = {}
+        for k, v in tree.items():
+            if not isinstance(k, str) or k in ("__nd__", "__tuple__"):
+                raise TypeError(f"checkpoint: dict key {k!r} cannot be stored")
+            out[k] = pack(v, arrays)[0]
+        return out, arrays
+    if isinstance(tree, tuple):
+        return {"__tuple__": [pack(v, arrays)[0] for v in tree]}, arrays
+    if isinstance(tree, list):
+        return [pack(v, arrays)[0] for v in tree], arrays
+    if isinstance(tree, np.generic):
+        return tree.item(), arrays
+    if tree is None or isinstance(tree, (bool, int, float, str)):
+        return tree, arrays
+    raise TypeError(f"checkpoint: cannot store a {type(tree).__name__}")
+
+
+def unpack(tree: Any, arrays) -> Any:
+    """The inverse of :func:`pack`."""
+    if isinstance(tree, dict):
+        if set(tree) == {"__nd__"}:
+            return np.array(arrays[tree["__nd__"]])
+        if set(tree) == {"__tuple__"}:
+            return tuple(unpack(v, arrays) for v in tree["__tuple__"])
+        return {k: unpack(v, arrays) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [unpack(v, arrays) for v in tree]
+    return tree
+
+
+def random_state() -> tuple:
+    """NumPy's global random state (legacy MT19937), storable by :func:`pack`."""
+    return np.random.get_state()
+
+
+def set_random_state(state) -> None:
+    if state is not None:
+        np.random.set_state(tuple(state))
+
+
+# ----------------------------------------------------------------------------------------- the disk
+def _write_synced(path: Path, write) -> None:
+    with open(path, "wb") as fh:
+        write(fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def complete_checkpoints(run_dir: str | Path) -> list[tuple[int, Path]]:
+    """(index, folder) of every complete checkpoint in ``run_dir/checkpoints``, oldest first."""
+    root = Path(run_dir) / CHECKPOINT_DIR
+    if not root.is_dir():
+        return []
+    found = []
+    for p in root.iterdir():
+        m = _NAME.fullmatch(p.name)
+        if m and p.is_dir() and (p / "meta.json").is_file() and (p / "state.npz").is_file():
+            found.append((int(m.group(1)), p))
+    return sorted(found)
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path | None:
+    """The newest complete checkpoint folder of a run, or None."""
+    found = complete_checkpoints(run_dir)
+    return found[-1][1] if found else None
+
+
+def write_checkpoint(run_dir: str | Path, state: dict, meta: dict, replaces: Path | None = None) -> Path:
+    """Write ``state`` (a tree for :func:`pack`) and ``meta`` (JSON) as the next checkpoint of ``run_dir``,
+    atomically (module docstring); returns its folder. ``replaces`` (the run's previous checkpoint) is
+    removed once the new one is complete; other folders are left alone (an --overwrite folder may hold an
+    earlier run's)."""
+    root = Path(run_dir) / CHECKPOINT_DIR
+    root.mkdir(exist_ok=True)
+    previous = complete_checkpoints(run_dir)
+    index = previous[-1][0] + 1 if previous else 1
+    final, tmp = root / f"ckpt-{index:06d}", root / f"ckpt-{index:06d}.partial"
+    for p in root.glob("ckpt-*.partial"):  # left by a crash during an earlier write
+        shutil.rmtree(p, ignore_errors=True)
+    tmp.mkdir()
+    tree, arrays = pack(state)
+    _write_synced(tmp / "state.npz", lambda fh: np.savez(fh, **arrays))
+    doc = {**meta, "format": FORMAT, "index": index, "fesed_version": __version__,
+           "written": datetime.now(timezone.utc).isoformat(timespec="seconds"), "state": tree}
+    _write_synced(tmp / "meta.json", lambda fh: fh.write(json.dumps(doc, indent=1).encode()))
+    os.rename(tmp, final)
+    _fsync_dir(root)
+    if replaces is not None and Path(replaces) != final:
+        shutil.rmtree(replaces, ignore_errors=True)
+    return final
+
+
+def read_checkpoint(path: str | Path) -> Restart:
+    """The checkpoint in folder ``path``; CheckpointError naming the file if it cannot be read."""
+    path = Path(path)
+    try:
+        meta = json.loads((path / "meta.json").read_text())
+        with np.load(path / "state.npz", allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        if meta.get("format") != FORMAT:
+            raise ValueError(f"format {meta.get('format')!r}, this fesed reads format {FORMAT}")
+        state = unpack(meta.pop("state"), arrays)
+    except (OSError, ValueError, KeyError) as e:
+        raise CheckpointError(f"checkpoint {path} cannot be read: {e}") from None
+    return Restart(path, meta, state)
+
+
+def folder_bytes(path: Path) -> int:
+    return sum(p.stat().st_size for p in Path(path).iterdir() if p.is_file())
+
+
+# --------------------------------------------------------------------------------------- during a run
+class Checkpointer:
+    """Writes a run's checkpoints every ``every_steps`` steps (of ``dt`` [s]: the DEM step, or the fluid step
+    of fluid and coupled runs) and records their count, size and write time for the summary."""
+
+    def __init__(self, run_dir: Path, every: float, dt: float, kind: str, scene, restart: Restart | None):
+        self.run_dir, self.every, self.dt = Path(run_dir), float(every), dt
+        self.kind, self.scene = kind, scene
+        self.every_steps = max(1, round(self.every / dt))
+        self.count, self.seconds, self.bytes, self.last, self.last_step = 0, 0.0, None, None, None
+        self.restarts = list(restart.meta.get("restarts", [])) if restart else []
+        self._previous = restart.path if restart else None  # replaced by the next checkpoint written
+        if restart is not None:
+            self.restarts.append({"from": str(restart.path), "time": restart.meta["time"],
+                                  "step": restart.meta["step"], "dt": restart.meta["dt"]})
+            self.last_step = restart.meta["step"] if restart.meta["dt"] == dt else None
+
+    def next_step(self, step: int) -> int:
+        """The first checkpoint step after ``step``."""
+        return (step // self.every_steps + 1) * self.every_steps
+
+    def due(self, step: int) -> bool:
+        return step % self.every_steps == 0 and step != self.last_step
+
+    def write(self, state: dict, step: int, t: float, wall_time: float) -> Path:
+        t0 = time.perf_counter()
+        meta = {"kind": self.kind, "scene_name": self.scene.name, "time": float(t), "step": int(step),
+                "dt": self.dt, "checkpoint_every": self.every, "wall_time_s": wall_time,
+                "restarts": self.restarts, "scene": self.scene.to_dict()}
+        path = write_checkpoint(self.run_dir, state, meta, replaces=self._previous)
+        self._previous = path
+        self.seconds += time.perf_counter() - t0
+        self.count, self.last, self.last_step = self.count + 1, path, step
+        self.bytes = folder_bytes(path)
+        self.last_time = float(t)
+        return path
+
+    def summary(self) -> dict:
+        """What summary.json records: interval, count, last folder and time, size and write seconds, and
+        the command that continues the run."""
+        return {
+            "every_s": self.every,
+            "every_steps": self.every_steps,
+            "written": self.count,
+            "last": str(self.last) if self.last else None,
+            "last_time_s": getattr(self, "last_time", None),
+            "bytes": self.bytes,
+            "write_seconds_total": self.seconds,
+            "restarts": self.restarts,
+            "restart_command": restart_command(self.run_dir) if self.last or self.restarts else None,
+        }
+
+
+def restart_command(run_dir: Path, overrides: list[str] = ()) -> str:
+    """The exact command that continues the run in ``run_dir`` from its last checkpoint."""
+    sets = "".join(f" --set {o}" for o in overrides)
+    return f"fesed run --restart {run_dir}{sets}"
+
+
+def smaller_step(scene, fluid_failed: bool) -> list[str]:
+    """``--set`` overrides that halve the step that failed: dem.dt for a particle blow-up; the fluid step
+    for a fluid failure (with dem.dt too where the fluid step would stop being a multiple of it)."""
+    if scene.kind == "dem" or (scene.kind == "coupled" and not fluid_failed):
+        return [f"dem.dt={scene.dem.dt / 2!r}"]
+    mode = scene.fluid.mode
+    dt_f = getattr(scene.fluid, mode).dt
+    out = [f"fluid.{mode}.dt={dt_f / 2!r}"]
+    if scene.kind == "coupled":
+        n = round(dt_f / scene.dem.dt)
+        if n % 2:
+            out.append(f"dem.dt={scene.dem.dt / 2!r}")
+    return out
+
+
+def instability_advice(run_dir: Path, scene, fluid_failed: bool, ckpt: Checkpointer | None) -> str:
+    """How to go on after a blow-up or a solver failure with a smaller step: from the last good
+    checkpoint when there is one, else by running the scene again into a new folder."""
+    sets = smaller_step(scene, fluid_failed)
+    last = latest_checkpoint(run_dir) if ckpt is not None else None
+    if last is not None:
+        t = json.loads((last / "meta.json").read_text())["time"]
+        return (f"last good checkpoint {last} (t = {t:.6g} s); restart from it with a smaller step: "
+                f"{restart_command(run_dir, sets)}")
+    sets_text = "".join(f" --set {o}" for o in sets)
+    return (f"no checkpoint (add --checkpoint-every); run again with a smaller step: fesed run "
+            f"{run_dir / 'scene.toml'}{sets_text} --out {run_dir}-smaller-step")
+
+
+# ------------------------------------------------------------------------------------------ restarts
+def _flat(tree: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(tree, dict):
+        out = {}
+        for k, v in tree.items():
+            out.update(_flat(v, f"{prefix}.{k}" if prefix else k))
+        return out
+    if isinstance(tree, list) and tree and all(isinstance(v, dict) for v in tree):
+        out = {}
+        for i, v in enumerate(tree):
+            out.update(_flat(v, f"{prefix}[{i}]"))
+        return out
+    return {prefix: tree}
+
+
+def _text(v: Any) -> str:
+    return "(absent)" if v is _ABSENT else json.dumps(v) if isinstance(v, (list, str, bool)) else fmt(v)
+
+
+_ABSENT = object()
+
+
+def check_restart(restart: Restart, scene) -> list[str]:
+    """Problems of continuing ``restart`` with the scene ``scene`` (its scene.toml with the --set
+    overrides): a key that changes the physics, an end time before the checkpoint, a time step the
+    checkpoint's time is not a multiple of; one message per problem, naming key, value and what is allowed."""
+    meta, errs = restart.meta, []
+    old, new = _flat(meta["scene"]), _flat(scene.to_dict())
+    allowed = RESTART_KEYS + STEP_KEYS
+    for key in sorted(set(old) | set(new)):
+        a, b = old.get(key, _ABSENT), new.get(key, _ABSENT)
+        if a != b and key not in allowed:
+            errs.append(f"{key} = {_text(b)} differs from the checkpointed run's {_text(a)}: a restart "
+                        f"continues the same physics and may change only {', '.join(allowed)} (start a new "
+                        f"run for other changes)")
+    t_ck = float(meta["time"])
+    if scene.run.t_end < t_ck * (1 - 1e-12):
+        errs.append(f"run.t_end = {fmt(scene.run.t_end)} is outside the allowed range [{fmt(t_ck)}, inf) "
+                    f"(units: s): the checkpoint {restart.path} is at t = {fmt(t_ck)} s")
+    for key in STEP_KEYS:
+        if key in new and old.get(key) != new[key]:
+            dt = float(new[key])
+            if abs(t_ck / dt - round(t_ck / dt)) > 1e-6:
+                errs.append(f"{key} = {fmt(dt)} s: the checkpoint time t = {fmt(t_ck)} s is not a multiple "
+                            f"of it; choose a step that divides {fmt(t_ck)} s (e.g. half the old "
+                            f"{fmt(float(old[key]))} s)")
+    if scene.kind == "fluid" or scene.kind == "coupled":
+        if scene.fluid.mode != "column":
+            errs.append(f"fluid.mode = {scene.fluid.mode!r}: checkpoints are written for the 1DV column only")
+    if meta.get("kind") != scene.kind:
+        errs.append(f"the checkpoint is of a {meta.get('kind')} run, the scene {scene.kind}")
+    return errs
+
+
+def preserve_previous_outputs(run_dir: Path, k: int) -> list[str]:
+    """Before restart number ``k`` in ``run_dir``: summary.json (and scene.toml, rewritten by the run)
+    kept as summary.restart-<k>.json and scene.restart-<k>.toml. Returns the new names."""
+    kept = []
+    for name, new in (("summary.json", f"summary.restart-{k}.json"),
+                      ("scene.toml", f"scene.restart-{k}.toml")):
+        src, dst = run_dir / name, run_dir / new
+        if src.is_file() and not dst.exists():
+            shutil.copy2(src, dst)
+            kept.append(new)
+    return kept

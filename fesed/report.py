@@ -1,0 +1,284 @@
+"""``fesed report RUN_DIR``: a markdown validation report of a sheet-flow run against the seed paper.
+
+Everything is recomputed from the run's saved files (``fesed.sheetflow_output``): ``transport.csv`` (net
+transport rate, phases of the peak and trough), ``profiles.npz`` (y_s at the phases), ``micro_<phase>.npz``
+(PDF peaks, coordination number of the sheet-flow layer) and ``sheetflow.json`` or ``summary.json`` (the
+run's period, grain diameter, bed height, phases); missing figures are redrawn. The table, one row per
+paper value, gives the paper's value, this run's, their difference and a verdict with its tolerance:
+
+- net transport rate (section 4.1): measured 56 (medium sand, d = 0.27 mm) and 45 (coarse, 0.46 mm)
+  mm^2/s (Malarkey et al. 2009), SediFoam 53 and 44 mm^2/s; the case of the nearer diameter; within 15%;
+- the transport peak near t/T = 0.21 (within 0.05) and the trough in the offshore half (0.5 <= t/T < 1
+  with q < 0; the paper's maximum offshore flux is at t/T = 0.71, section 4.2);
+- the PDF peaks at t/T = 0 (section 4.2): Voronoi volume fraction 0.62 (within 0.03), coordination
+  number 5 (within 1), F_n / (m g) 10 (within 50%);
+- the mean coordination number of the grains in the sheet-flow layer at t/T = 0.21 above 1 (section 4.2:
+  the two-fluid models' binary collisions assume CN = 1); the layer: the grains below y_s moving at
+  least 0.1 x the column-top speed (``fesed.sheetflow_output.sheet_layer_cn``).
+
+Output: ``RUN_DIR/report.md``. :class:`ReportError` where RUN_DIR has no sheet-flow outputs.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+CASES = {
+    "medium": {"diameter_m": 0.27e-3, "measured": 56e-6, "sedifoam": 53e-6},
+    "coarse": {"diameter_m": 0.46e-3, "measured": 45e-6, "sedifoam": 44e-6},
+}
+NET_TOL = 0.15          # relative
+PEAK_PHASE, PEAK_TOL = 0.21, 0.05
+TROUGH_PHASE = 0.71
+VORONOI_PEAK, VORONOI_TOL = 0.62, 0.03
+CN_PEAK, CN_TOL = 5.0, 1.0
+FN_PEAK, FN_TOL = 10.0, 0.5     # relative
+SHEET_CN_MIN = 1.0
+MM2 = 1e6               # m^2/s -> mm^2/s
+
+
+class ReportError(ValueError):
+    """RUN_DIR is missing or holds no sheet-flow outputs."""
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    head, body = rows[0], rows[1:]
+    data = np.array(body, dtype=float).reshape(len(body), len(head))
+    return {h: data[:, k] for k, h in enumerate(head)}
+
+
+def _npz(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as f:
+        return {k: f[k] for k in f.files}
+
+
+def load_run(run_dir) -> dict:
+    """The saved sheet-flow data of a run folder: ``info`` (period_s, diameter_m, y_bed_m, phases, ...),
+    ``transport`` (transport.csv columns), ``profiles`` (profiles.npz), ``micro`` {tag: micro npz},
+    ``micro_stats`` {tag: PDFs and peaks recomputed from the pooled values}, ``net`` (net transport
+    recomputed), ``net_rate``, ``wave``, ``case`` and ``reference_net_rate`` (the nearer paper case)."""
+    from fesed.sheetflow_output import micro_statistics, net_transport
+
+    run = Path(run_dir)
+    if not run.is_dir():
+        raise ReportError(f"{run} is not a folder (expected the output folder of a sheet-flow run)")
+    info = None
+    for name in ("sheetflow.json", "summary.json"):
+        p = run / name
+        if p.is_file():
+            try:
+                info = json.loads(p.read_text()).get("sheetflow") or info
+            except json.JSONDecodeError as e:
+                raise ReportError(f"{p} is not valid JSON: {e}") from e
+            if info:
+                break
+    if info is None or not (run / "transport.csv").is_file():
+        raise ReportError(f"{run} has no sheet-flow outputs (transport.csv and a 'sheetflow' entry in "
+                          f"sheetflow.json or summary.json): run a sheet-flow scene there first, e.g. "
+                          f"`fesed run sheetflow-mini --out {run}`")
+    transport = _read_csv(run / "transport.csv")
+    profiles = _npz(run / "profiles.npz") if (run / "profiles.npz").is_file() else None
+    micro = {p.stem[len("micro_"):]: _npz(p) for p in sorted(run.glob("micro_*.npz"))
+             if not p.name.endswith(".tmp.npz")}
+    data = {"run_dir": run, "info": info, "transport": transport, "profiles": profiles, "micro": micro,
+            "wave": info.get("wave"), "problems": []}
+    T = float(info["period_s"])
+    data["net"] = net_transport(transport["t_s"], transport["q_fluid_m2_s"], T, int(info["spin_up_periods"]))
+    data["net_rate"] = data["net"]["net_rate"]
+    case, rel = nearest_case(float(info["diameter_m"]))
+    data["case"], data["case_mismatch"] = case, rel
+    data["reference_net_rate"] = CASES[case]["measured"]
+    stats = {}
+    for tag, m in micro.items():
+        try:
+            stats[tag] = micro_statistics({k: m[f"pool_{k}"] for k in ("phi_v", "cn", "fn_over_mg")})
+        except Exception as e:  # noqa: BLE001 - reported, not fatal
+            data["problems"].append(f"micromechanics statistics of t/T = {tag} not recomputed: "
+                                    f"{type(e).__name__}: {e}")
+    data["micro_stats"] = stats
+    if len(stats) < len(micro):
+        data["micro"] = {t: m for t, m in micro.items() if t in stats}
+    return data
+
+
+def nearest_case(diameter: float) -> tuple[str, float]:
+    """(name, relative diameter difference) of the paper case nearest to ``diameter`` [m]."""
+    name = min(CASES, key=lambda c: abs(math.log(diameter / CASES[c]["diameter_m"])))
+    return name, diameter / CASES[name]["diameter_m"] - 1.0
+
+
+def _row(quantity, paper, value, diff, verdict):
+    return {"quantity": quantity, "paper": paper, "run": value, "difference": diff, "verdict": verdict}
+
+
+def _fmt(x, spec=".3g", unit=""):
+    return "n/a" if x is None else f"{x:{spec}}{unit}"
+
+
+def comparison_rows(data: dict) -> list[dict]:
+    """The table of the module docstring; each row has the paper's value, the run's (numbers where there
+    is one, else None), the difference and the verdict as text."""
+    from fesed.sheetflow_output import MOVING_FRACTION, peak_and_trough, sheet_flow_height, sheet_layer_cn
+
+    info, tr, net = data["info"], data["transport"], data["net"]
+    T, spin = float(info["period_s"]), int(info["spin_up_periods"])
+    case = CASES[data["case"]]
+    rows = []
+    rate = net["net_rate"]
+    why_none = f"no whole period after the {spin} spin-up period(s) simulated"
+    for label, ref in ((f"net transport rate, measured (Malarkey et al. 2009), {data['case']} sand [mm^2/s]",
+                        case["measured"]),
+                       (f"net transport rate, SediFoam (the paper), {data['case']} sand [mm^2/s]",
+                        case["sedifoam"])):
+        if rate is None:
+            rows.append(_row(label, ref * MM2, None, None, f"n/a: {why_none}"))
+            continue
+        rel = rate / ref - 1.0
+        ok = abs(rel) <= NET_TOL
+        rows.append(_row(label, ref * MM2, rate * MM2, (rate - ref) * MM2,
+                         f"{'pass' if ok else 'FAIL'}: {100 * rel:+.1f}% (tolerance 15%; "
+                         f"{net['periods_averaged']} period(s) averaged)"))
+    pt = peak_and_trough(tr["t_s"], tr["q_fluid_m2_s"], T, spin)
+    flag = " (no whole period after spin-up: every sample)" if pt["spin_up_only"] else ""
+    peak_label = "phase of the transport peak t/T"
+    trough_label = "phase of the transport trough t/T (offshore half)"
+    if not _covers(tr["t_s"], T, 0.0, 0.5):
+        rows.append(_row(peak_label, PEAK_PHASE, None, None, "n/a: the run has not covered an onshore half "
+                         "period (t/T = k ... k + 0.5)"))
+    else:
+        d = _phase_diff(pt["peak_phase"], PEAK_PHASE)
+        rows.append(_row(peak_label, PEAK_PHASE, pt["peak_phase"], d,
+                         f"{'pass' if abs(d) <= PEAK_TOL else 'FAIL'}: tolerance {PEAK_TOL}{flag}"))
+    if not _covers(tr["t_s"], T, 0.5, 1.0):
+        rows.append(_row(trough_label, TROUGH_PHASE, None, None, "n/a: the run has not covered an offshore "
+                         "half period (t/T = k + 0.5 ... k + 1)"))
+    else:
+        tp, tq = pt["trough_phase"], pt["trough_q"]
+        ok = 0.5 <= tp < 1.0 and tq < 0.0
+        rows.append(_row(trough_label, TROUGH_PHASE, tp, _phase_diff(tp, TROUGH_PHASE),
+                         f"{'pass' if ok else 'FAIL'}: offshore half 0.5 <= t/T < 1 with q < 0 (q = "
+                         f"{tq * MM2:.3g} mm^2/s){flag}"))
+    stats, micro = data["micro_stats"], data["micro"]
+    zero = "0.00"
+    for key, label, ref, tol, relative in (
+            ("phi_v", "PDF peak of the Voronoi volume fraction at t/T = 0", VORONOI_PEAK, VORONOI_TOL, False),
+            ("cn", "PDF peak of the coordination number at t/T = 0", CN_PEAK, CN_TOL, False),
+            ("fn_over_mg", "PDF peak of F_n / (m g) at t/T = 0", FN_PEAK, FN_TOL, True)):
+        if zero not in stats or stats[zero][key][2] is None:
+            rows.append(_row(label, ref, None, None, "n/a: no capture at t/T = 0"))
+            continue
+        v = stats[zero][key][2]
+        d = v - ref
+        ok = abs(d) <= (tol * ref if relative else tol)
+        tol_txt = f"{100 * tol:.0f}%" if relative else f"{tol:g}"
+        flag0 = " (spin-up data only)" if bool(micro[zero]["spin_up_only"]) else ""
+        rows.append(_row(label, ref, v, d, f"{'pass' if ok else 'FAIL'}: tolerance {tol_txt}{flag0}"))
+    label = "mean coordination number in the sheet-flow layer at t/T = 0.21"
+    tag = "0.21"
+    prof = data["profiles"]
+    if tag not in micro or prof is None or not np.any(np.isclose(prof["phases"], 0.21)):
+        rows.append(_row(label, "> 1", None, None, "n/a: no capture at t/T = 0.21"))
+    else:
+        a = int(np.flatnonzero(np.isclose(prof["phases"], 0.21))[0])
+        y_s = sheet_flow_height(prof["y_abs"], prof["eps_s"][a])
+        m = micro[tag]
+        cn, count = sheet_layer_cn(m["pool_y"], m["pool_cn"], m["pool_moving"], y_s)
+        y_txt = f"y_s = {1e3 * (y_s - float(m['y_bed'])):.3g} mm"
+        if cn is None:
+            rows.append(_row(label, "> 1", None, None, f"n/a: no moving grains below {y_txt}"))
+        else:
+            flag1 = " (spin-up data only)" if bool(m["spin_up_only"]) else ""
+            rows.append(_row(label, "> 1", cn, cn - SHEET_CN_MIN,
+                             f"{'pass' if cn > SHEET_CN_MIN else 'FAIL'}: above {SHEET_CN_MIN:g} ({count} "
+                             f"grains moving at >= {MOVING_FRACTION:g} x the column-top speed below "
+                             f"{y_txt}){flag1}"))
+    return rows
+
+
+def _phase_diff(a: float, b: float) -> float:
+    """a - b in t/T, wrapped to [-0.5, 0.5)."""
+    return float((a - b + 0.5) % 1.0 - 0.5)
+
+
+def _covers(t, T: float, a: float, b: float) -> bool:
+    """Whether the samples t [s] span t/T = k + a ... k + b for some whole k (to half a sample)."""
+    t = np.asarray(t, dtype=float)
+    if t.size < 2:
+        return False
+    tol = 0.5 * float(np.median(np.diff(t))) + 1e-9 * T
+    k = np.arange(math.floor(t[0] / T) - 1, math.floor(t[-1] / T) + 1)
+    return bool(np.any((t[0] <= (k + a) * T + tol) & (t[-1] >= (k + b) * T - tol)))
+
+
+def format_table(rows: list[dict]) -> str:
+    """The rows as a markdown table."""
+    out = ["| quantity | paper | this run | difference | verdict |", "|---|---|---|---|---|"]
+    for r in rows:
+        paper = r["paper"] if isinstance(r["paper"], str) else f"{r['paper']:.4g}"
+        out.append(f"| {r['quantity']} | {paper} | {_fmt(r['run'], '.4g')} | {_fmt(r['difference'], '+.3g')} "
+                   f"| {r['verdict']} |")
+    return "\n".join(out)
+
+
+def write_report(run_dir) -> Path:
+    """Write RUN_DIR/report.md (redrawing missing figures); returns its path."""
+    from fesed.sheetflow_plots import FIGURES, plot_all
+
+    data = load_run(run_dir)
+    run, info = data["run_dir"], data["info"]
+    plots, problems = plot_all(data, run, only_missing=True)
+    problems = data["problems"] + problems
+    rows = comparison_rows(data)
+    net = data["net"]
+    scene = _scene_name(run)
+    T = float(info["period_s"])
+    t_end = float(data["transport"]["t_s"][-1]) if len(data["transport"]["t_s"]) else 0.0
+    lines = [f"# Sheet-flow validation report: {scene or run.name}", "",
+             f"Run folder `{run}`; grain diameter d = {1e3 * float(info['diameter_m']):.3g} mm (compared "
+             f"with the paper's {data['case']} sand, d = {1e3 * CASES[data['case']]['diameter_m']:.3g} mm"
+             + (f", {100 * data['case_mismatch']:+.0f}% off" if abs(data["case_mismatch"]) > 0.05 else "")
+             + f"); wave period T = {T:g} s; simulated to t = {t_end:.4g} s = {t_end / T:.3g} T; "
+             f"{int(info['spin_up_periods'])} spin-up period(s) left out; initial bed top y = 0 at "
+             f"{1e3 * float(info['y_bed_m']):.4g} mm above the domain bottom.", "",
+             "## Against the paper", "", format_table(rows), ""]
+    if net["per_period"]:
+        per = ", ".join(f"period {p['period']}: {p['rate'] * MM2:.3g}" for p in net["per_period"])
+        spread = net["spread"] * MM2 if net["spread"] is not None else float("nan")
+        lines += [f"Net transport rate per period [mm^2/s]: {per}; spread (sample std) {spread:.3g} mm^2/s.",
+                  ""]
+    lines += ["Definitions: q = integral of eps_s U_f,x dy from the domain bottom to y_s, the lowest height "
+              "above the dense bed where eps_s < 0.08 (eq. 14); profiles and micromechanics averaged over "
+              "the periods after spin-up at the coupling step nearest each phase (see "
+              "`fesed.sheetflow_output`).", "", "## Figures", ""]
+    for number, name in FIGURES.items():
+        if name in plots:
+            lines += [f"### Figure {number}", "", f"![figure {number}]({name})", ""]
+    if problems:
+        lines += ["## Problems", ""] + [f"- {p}" for p in problems] + [""]
+    files = sorted(p.name for p in run.iterdir() if p.suffix in (".csv", ".npz", ".vtu", ".pvd", ".json"))
+    lines += ["## Files", "", ", ".join(f"`{f}`" for f in files), ""]
+    path = run / "report.md"
+    tmp = path.with_name("report.md.tmp")
+    tmp.write_text("\n".join(lines))
+    tmp.replace(path)
+    return path
+
+
+def _scene_name(run: Path) -> str | None:
+    p = run / "summary.json"
+    if p.is_file():
+        try:
+            return json.loads(p.read_text()).get("scene_name")
+        except json.JSONDecodeError:
+            return None
+    return None
+
+
+__all__ = ["CASES", "ReportError", "comparison_rows", "format_table", "load_run", "nearest_case",
+           "write_report"]

@@ -1,0 +1,254 @@
+"""The seed paper's figures 2-9 from a sheet-flow run (matplotlib Agg, PNG), one function per figure.
+
+Each function takes arrays (SI units; heights in the paper's y, 0 = the initial bed top) and a path, and
+returns the path; :func:`plot_all` draws every figure the saved data of a run allow
+(``fesed.report.load_run``) and returns (file names written, problems), a problem being a message, never
+an exception: plotting never fails a run. Axes are in mm and mm^2/s like the paper's.
+
+- fig. 2 :func:`plot_free_stream`: the free-stream velocity of eq. 12 over a period, the phases marked;
+- fig. 3 :func:`plot_velocity_profiles`: U_f,x(y) at the phases;
+- fig. 4 :func:`plot_flux_profiles`: sediment flux eps_s U_f,x (and eps_s U_s,x) at the phases;
+- fig. 5 :func:`plot_transport_rate`: q(t) (eq. 14) against t/T;
+- fig. 6 / 7 :func:`plot_profile_and_pdf`: Voronoi volume fraction / coordination number, profile (eq.
+  A.1-A.2) and probability density at the phases;
+- fig. 8 :func:`plot_cn_vs_voronoi`; fig. 9 :func:`plot_force_pdf` (F_n / m g).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+FIGURES = {2: "fig2_free_stream.png", 3: "fig3_velocity_profiles.png", 4: "fig4_sediment_flux.png",
+           5: "fig5_transport_rate.png", 6: "fig6_voronoi_fraction.png", 7: "fig7_coordination_number.png",
+           8: "fig8_cn_vs_voronoi.png", 9: "fig9_contact_force_pdf.png"}
+MM = 1e3
+
+
+def _save(fig: Figure, path) -> Path:
+    path = Path(path)
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _label(phase: float, flagged: bool = False) -> str:
+    return f"t/T = {phase:.2f}" + (" (spin-up)" if flagged else "")
+
+
+def plot_free_stream(phase, u, path, *, phases=(), measured_phase=None, measured_u=None,
+                     title="Free-stream velocity, eq. 12") -> Path:
+    """Fig. 2: u(t) [m/s] of eq. 12 against t/T (``phase``), vertical lines at ``phases``; the column-top
+    velocity of the run (t/T mod 1, [m/s]) as dots if given."""
+    fig = Figure(figsize=(6.4, 3.6))
+    ax = fig.add_subplot()
+    ax.plot(phase, u, "k-", label="eq. 12")
+    if measured_phase is not None and len(measured_phase):
+        ax.plot(measured_phase, measured_u, ".", color="tab:red", ms=3, label="column top (run)")
+    for p in phases:
+        ax.axvline(p, color="tab:blue", lw=0.8, ls="--")
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.set_xlabel("t/T")
+    ax.set_ylabel("u [m/s]")
+    ax.set_xlim(0.0, 1.0)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _profiles_by_phase(y, values_by_phase, phases, path, xlabel, title, spin_up_only=None, second=None,
+                       second_label=None) -> Path:
+    n = len(phases)
+    fig = Figure(figsize=(2.0 * max(n, 2) + 1.0, 4.2))
+    axes = fig.subplots(1, n, sharey=True, squeeze=False)[0]
+    for a, (ax, p) in enumerate(zip(axes, phases)):
+        flagged = bool(spin_up_only[a]) if spin_up_only is not None else False
+        ax.plot(values_by_phase[a], MM * np.asarray(y), "tab:red", label="eps_s U_f,x" if second is not None
+                else None)
+        if second is not None:
+            ax.plot(second[a], MM * np.asarray(y), "k--", lw=0.9, label=second_label)
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.axvline(0.0, color="0.8", lw=0.6)
+        ax.set_title(_label(p, flagged), fontsize=9)
+        ax.set_xlabel(xlabel, fontsize=8)
+    axes[0].set_ylabel("y [mm] (0 = initial bed top)")
+    if second is not None:
+        axes[0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_velocity_profiles(y, U, phases, path, *, spin_up_only=None,
+                           title="Horizontally averaged streamwise velocity (fig. 3)") -> Path:
+    """Fig. 3: U_f,x [m/s] (phases, ny) against y [m], one panel per phase."""
+    return _profiles_by_phase(y, np.asarray(U), phases, path, "U_f,x [m/s]", title, spin_up_only)
+
+
+def plot_flux_profiles(y, phi_fluid, phases, path, *, phi_particle=None, spin_up_only=None,
+                       title="Sediment flux (fig. 4)") -> Path:
+    """Fig. 4: phi = eps_s U_f,x [m/s] (phases, ny) against y [m]; eps_s U_s,x dashed if given."""
+    return _profiles_by_phase(y, np.asarray(phi_fluid), phases, path, "phi [m/s]", title, spin_up_only,
+                              second=None if phi_particle is None else np.asarray(phi_particle),
+                              second_label="eps_s U_s,x")
+
+
+def plot_transport_rate(t_over_T, q, path, *, q_particle=None, net_rate=None, reference=None,
+                        title="Sheet-flow transport rate, eq. 14 (fig. 5)") -> Path:
+    """Fig. 5: q(t) [m^2/s] against t/T; eps_s U_s,x version dashed; the net rate (and a measured
+    reference, [m^2/s]) as horizontal lines."""
+    fig = Figure(figsize=(7.0, 3.8))
+    ax = fig.add_subplot()
+    ax.plot(t_over_T, MM**2 * np.asarray(q), "tab:red", label="q, eps_s U_f,x")
+    if q_particle is not None:
+        ax.plot(t_over_T, MM**2 * np.asarray(q_particle), "k--", lw=0.8, label="q, eps_s U_s,x")
+    if net_rate is not None:
+        ax.axhline(MM**2 * net_rate, color="tab:blue", lw=1.0, label=f"net {MM**2 * net_rate:.3g} mm^2/s")
+    if reference is not None:
+        ax.axhline(MM**2 * reference, color="tab:green", ls=":", label=f"measured {MM**2 * reference:.3g}")
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.set_xlabel("t/T")
+    ax.set_ylabel("q [mm^2/s]")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_profile_and_pdf(grid_y, profiles, pdfs, phases, path, *, quantity, title, spin_up_only=None
+                         ) -> Path:
+    """Fig. 6 / 7: (a) the eq. A.1-A.2 profiles (phases, cells) against the grid heights [m], (b) the
+    probability densities, pdfs[a] = (bin centres, pdf), at each phase."""
+    fig = Figure(figsize=(9.0, 4.0))
+    ax1, ax2 = fig.subplots(1, 2)
+    for a, p in enumerate(phases):
+        lab = _label(p, bool(spin_up_only[a]) if spin_up_only is not None else False)
+        if profiles[a] is not None:
+            ax1.plot(profiles[a], MM * np.asarray(grid_y), "-o", ms=2.5, label=lab)
+        if pdfs[a] is not None and len(pdfs[a][0]):
+            ax2.plot(pdfs[a][0], pdfs[a][1], "-", drawstyle="steps-mid", label=lab)
+    ax1.set_xlabel(quantity)
+    ax1.set_ylabel("y [mm] (0 = initial bed top)")
+    ax1.axhline(0.0, color="0.6", lw=0.6)
+    ax1.set_title("(a) horizontally averaged profile", fontsize=9)
+    ax2.set_xlabel(quantity)
+    ax2.set_ylabel("probability density")
+    ax2.set_title("(b) probability density", fontsize=9)
+    ax1.legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_cn_vs_voronoi(relations, phases, path, *, title="Coordination number against Voronoi volume "
+                       "fraction (fig. 8)") -> Path:
+    """Fig. 8: relations[a] = (Voronoi-fraction bin centres, mean coordination number) per phase."""
+    fig = Figure(figsize=(5.6, 4.2))
+    ax = fig.add_subplot()
+    for rel, p in zip(relations, phases):
+        if rel is not None:
+            ax.plot(rel[0], rel[1], "o-", ms=3, label=_label(p))
+    ax.set_xlabel("Voronoi volume fraction eps_s")
+    ax.set_ylabel("coordination number")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_force_pdf(pdfs, phases, path, *, title="Normal contact force (fig. 9)") -> Path:
+    """Fig. 9: pdfs[a] = (F_n / m g bin centres, pdf) per phase."""
+    fig = Figure(figsize=(5.6, 4.0))
+    ax = fig.add_subplot()
+    for pdf, p in zip(pdfs, phases):
+        if pdf is not None and len(pdf[0]):
+            ax.plot(pdf[0], pdf[1], drawstyle="steps-mid", label=_label(p))
+    ax.set_xlabel("F_n / (m g)")
+    ax.set_ylabel("probability density")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_all(data: dict, out_dir, only_missing: bool = False) -> tuple[list[str], list[str]]:
+    """Every figure the run's saved data (``fesed.report.load_run``) allow, into out_dir; with
+    ``only_missing`` only those not there yet. Returns (file names present, problem messages)."""
+    out_dir = Path(out_dir)
+    written, problems = [], []
+    for number, name in FIGURES.items():
+        path = out_dir / name
+        if only_missing and path.exists():
+            written.append(name)
+            continue
+        try:
+            if _draw(number, data, path):
+                written.append(name)
+        except Exception as e:  # noqa: BLE001 - a plot never fails a run
+            problems.append(f"figure {number} ({name}) not written: {type(e).__name__}: {e}")
+    return written, problems
+
+
+def _draw(number: int, data: dict, path: Path) -> bool:
+    """Draw figure ``number`` from ``data``; False where the data for it are missing."""
+    info, tr, prof, micro = data["info"], data["transport"], data["profiles"], data["micro"]
+    phases = info.get("phases", [])
+    if number == 2:
+        T, cfg = info["period_s"], data.get("wave")
+        if cfg is None:
+            return False
+        ph = np.linspace(0.0, 1.0, 401)
+        u = cfg["u1"] * np.sin(2 * np.pi * ph) - cfg["u2"] * np.cos(4 * np.pi * ph)
+        mp = np.mod(tr["t_s"] / T, 1.0) if tr is not None else None
+        plot_free_stream(ph, u, path, phases=phases, measured_phase=mp,
+                         measured_u=tr["u_top_m_s"] if tr is not None else None)
+        return True
+    if number in (3, 4):
+        if prof is None:
+            return False
+        keep = [a for a in range(len(prof["phases"])) if np.isfinite(prof["U_f_x"][a]).any()]
+        if not keep:
+            return False
+        ph = [float(prof["phases"][a]) for a in keep]
+        flags = prof["spin_up_only"][keep]
+        if number == 3:
+            plot_velocity_profiles(prof["y"], prof["U_f_x"][keep], ph, path, spin_up_only=flags)
+        else:
+            plot_flux_profiles(prof["y"], prof["phi_fluid"][keep], ph, path,
+                               phi_particle=prof["phi_particle"][keep], spin_up_only=flags)
+        return True
+    if number == 5:
+        if tr is None or len(tr["t_s"]) == 0:
+            return False
+        ref = data.get("reference_net_rate")
+        plot_transport_rate(tr["t_over_T"], tr["q_fluid_m2_s"], path, q_particle=tr["q_particle_m2_s"],
+                            net_rate=data.get("net_rate"), reference=ref)
+        return True
+    if not micro:
+        return False
+    tags = list(micro)
+    ph = [float(micro[t]["phase"]) for t in tags]
+    stats = data["micro_stats"]
+    flags = [bool(micro[t]["spin_up_only"]) for t in tags]
+    grid = micro[tags[0]]["grid_y"] - micro[tags[0]]["y_bed"]
+    if number == 6:
+        plot_profile_and_pdf(grid, [micro[t]["profile_phi_v"] for t in tags],
+                             [stats[t]["phi_v"][:2] for t in tags], ph, path,
+                             quantity="Voronoi volume fraction", spin_up_only=flags,
+                             title="Voronoi volume fraction (fig. 6)")
+    elif number == 7:
+        plot_profile_and_pdf(grid, [micro[t]["profile_cn"] for t in tags], [stats[t]["cn"][:2] for t in tags],
+                             ph, path, quantity="coordination number", spin_up_only=flags,
+                             title="Coordination number (fig. 7)")
+    elif number == 8:
+        plot_cn_vs_voronoi([stats[t]["cn_vs_phi_v"][:2] for t in tags], ph, path)
+    else:
+        plot_force_pdf([stats[t]["fn_over_mg"][:2] for t in tags], ph, path)
+    return True
+
+
+__all__ = ["FIGURES", "plot_all", "plot_cn_vs_voronoi", "plot_flux_profiles", "plot_force_pdf",
+           "plot_free_stream", "plot_profile_and_pdf", "plot_transport_rate", "plot_velocity_profiles"]

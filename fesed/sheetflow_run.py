@@ -1,0 +1,145 @@
+"""The sheet-flow parts of a coupled run (:class:`fesed.coupled_run.CoupledRun`), for scenes with
+``[particles.bed]`` (and, for the outputs, the wave forcing and ``[sheetflow]``).
+
+Order in the run: :class:`SheetFlowRun` builds or loads the settled bed (:mod:`fesed.sheetflow_bed`,
+cached per ``particles.bed.cache``: a folder, "run" = the output folder, or "off") before the simulation
+exists; its particles become the DEM's; :meth:`SheetFlowRun.attach` then builds the recorder
+(``fesed.sheetflow_output.SheetFlowRecorder``: transport rate of eq. 14, profiles and micromechanics at
+``sheetflow.phases``) on the new simulation before the first step, so the settled bed at t0 is sampled too;
+:meth:`after_step` runs after every coupling step; :meth:`finish` returns the summary entries: ``bed`` (the
+bed: counts, y_bed, settling record, cache file), ``grains`` (:func:`grain_checks`) and the recorder's
+``transport``, ``sheetflow``, ``plots``. The recorder module is imported only when a run needs it; if it
+cannot be imported the run goes on without it and says so in ``sheetflow_warnings``.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from fesed.sheetflow_bed import Bed, scene_bed
+
+
+def is_sheetflow(scene) -> bool:
+    """Whether a scene has a sheet-flow bed."""
+    return scene.particles is not None and scene.particles.bed is not None
+
+
+def free_stream(t: float, u1: float, u2: float, period: float) -> float:
+    """u_inf(t) = u1 sin(w t) - u2 cos(2 w t), w = 2 pi / T [m/s] (eq. 12)."""
+    w = 2.0 * math.pi / period
+    return u1 * math.sin(w * t) - u2 * math.cos(2.0 * w * t)
+
+
+def grain_checks(dem, bed: Bed, x0_frozen: np.ndarray) -> dict:
+    """Conservation and motion of the grains at the end of a run: particle count and total grain volume
+    against the bed's [m^3], the largest frozen-grain displacement [m] and speed [m/s] (both 0), the mean x
+    velocity of the mobile grains of the initial bed's top layer (centres above y_bed - d) and of the rest
+    [m/s], and the number of grains above the column top or below its bottom."""
+    x, v, r = np.asarray(dem.x), np.asarray(dem.v), np.asarray(dem.radius)
+    frozen = np.asarray(dem.frozen)
+    ids = np.asarray(dem.ids)
+    d = 2.0 * float(bed.radius.max())
+    order = np.argsort(ids)
+    xf = x[order][bed.frozen]
+    top = (~frozen) & (x[:, 1] > bed.y_bed - d)
+    deep = (~frozen) & ~top
+    vol = float(np.sum(4.0 / 3.0 * np.pi * r**3))
+    vol_bed = float(np.sum(4.0 / 3.0 * np.pi * bed.radius**3))
+    return {
+        "n_particles": int(dem.n), "n_particles_bed": bed.n,
+        "grain_volume_m3": vol, "grain_volume_bed_m3": vol_bed,
+        "frozen_max_displacement_m": float(np.max(np.abs(xf - x0_frozen))) if xf.size else 0.0,
+        "frozen_max_speed_m_s": float(np.max(np.abs(v[frozen]))) if frozen.any() else 0.0,
+        "top_layer_n": int(top.sum()),
+        "top_layer_mean_vx_m_s": float(v[top, 0].mean()) if top.any() else math.nan,
+        "below_top_mean_vx_m_s": float(v[deep, 0].mean()) if deep.any() else math.nan,
+        "max_height_m": float(x[:, 1].max()) if len(x) else math.nan,
+        "min_height_m": float(x[:, 1].min()) if len(x) else math.nan,
+    }
+
+
+class SheetFlowRun:
+    """The bed and the recorder of one sheet-flow run (module docstring)."""
+
+    def __init__(self, scene, out_dir: str | Path):
+        self.scene, self.out_dir = scene, Path(out_dir)
+        self.bed = scene_bed(scene, self.out_dir)
+        self.recorder = None
+        self.warnings: list[str] = []
+        self.history = {"t": [], "top_vx": [], "u_top": [], "u_eq12": []}
+        self._x0_frozen = self.bed.x[self.bed.frozen].copy()
+
+    def particles(self) -> dict:
+        return self.bed.particles()
+
+    def attach(self, sim) -> None:
+        """Build the recorder on ``sim`` (before its first step) when the scene has [sheetflow]."""
+        self.sim = sim
+        d = 2.0 * float(self.bed.radius.max())
+        sf = self.scene.sheetflow
+        if sf is None:
+            return
+        try:
+            from fesed.sheetflow_output import SheetFlowRecorder
+        except ImportError as e:
+            self.warnings.append(f"sheet-flow outputs not written: cannot import fesed.sheetflow_output "
+                                 f"({e})")
+            return
+        f = self.scene.fluid.forcing
+        self.recorder = SheetFlowRecorder(sim, self.out_dir, period=f.period, y_bed=self.bed.y_bed,
+                                          diameter=d, phases=sf.phases, spin_up_periods=sf.spin_up_periods,
+                                          sample_every=sf.sample_every)
+
+    def after_step(self, sim=None) -> None:
+        """After every coupling step: the recorder's sampling."""
+        if self.recorder is not None:
+            self.recorder.after_step()
+
+    def record(self) -> None:
+        """A sample of the history (every chunk of the run loop): mean x velocity [m/s] of the mobile grains
+        now above y_bed - d (the top layer and whatever moves above it), the column's top velocity and
+        eq. 12's free stream [m/s]."""
+        sim = self.sim
+        x, v = np.asarray(sim.dem.x), np.asarray(sim.dem.v)
+        top = ~np.asarray(sim.dem.frozen) & (x[:, 1] > self.bed.y_bed - 2.0 * float(self.bed.radius.max()))
+        self.history["t"].append(float(sim.t))
+        self.history["top_vx"].append(float(v[top, 0].mean()) if top.any() else math.nan)
+        solver = getattr(sim.fluid, "solver", None)
+        u_top = float(solver.u_top()) if hasattr(solver, "u_top") else math.nan
+        self.history["u_top"].append(u_top)
+        f = self.scene.fluid.forcing
+        wave = f.kind == "wave"
+        self.history["u_eq12"].append(free_stream(sim.t, f.u1, f.u2, f.period) if wave else math.nan)
+
+    def get_state(self) -> dict:
+        """For a checkpoint (fesed.checkpoint): the history and, where the recorder offers one, its state."""
+        rec = self.recorder
+        return {"history": {k: list(v) for k, v in self.history.items()},
+                "recorder": rec.get_state() if rec is not None and hasattr(rec, "get_state") else None}
+
+    def set_state(self, state: dict) -> None:
+        """Continue from :meth:`get_state` (the bed is the scene's, from its cache)."""
+        self.history = {k: list(v) for k, v in state["history"].items()}
+        rec = self.recorder
+        if rec is not None and state.get("recorder") is not None and hasattr(rec, "set_state"):
+            rec.set_state(state["recorder"])
+        elif rec is not None:
+            self.warnings.append("restarted from a checkpoint without the recorder's state: transport rate, "
+                                 "profiles and micromechanics cover the time after the restart only")
+
+    def finish(self, status: str) -> dict:
+        """The summary entries (module docstring); the recorder's files are written unless the run blew up."""
+        out = {"bed": self.bed.summary(), "grains": grain_checks(self.sim.dem, self.bed, self._x0_frozen),
+               "sheetflow_history": self.history}
+        if self.recorder is not None and status != "blow-up":
+            try:
+                out.update(self.recorder.finish())
+            except Exception as e:  # noqa: BLE001 - the outputs never fail the run's summary
+                self.warnings.append(f"sheet-flow outputs failed: {type(e).__name__}: {e}")
+        out["sheetflow_warnings"] = self.warnings
+        return out
+
+
+__all__ = ["SheetFlowRun", "free_stream", "grain_checks", "is_sheetflow"]

@@ -1,0 +1,284 @@
+"""Every kind of bad input to ``fesed run``, in one table: bad scene values (sizes, densities, stiffness,
+restitution, friction, time steps, positions), unknown drag laws and models, wrong types, missing and
+unknown keys, unreadable scene files, bad ``--set`` syntax, bad ``--checkpoint-every``, bad ``--restart``
+and output folders that cannot be written.
+
+Each case runs the CLI (fesed.cli.main) into an existing output folder that holds a sentinel file and the
+summary.json of an earlier run, with ``--overwrite`` (so only the bad input can stop it) and checks: exit
+status 2, one error (one line) on stderr naming the key and the offending value, no traceback, and the
+folder exactly as it was (same files, bytes and modification times).
+
+More variants per table live in tests/fesed/test_fesed_scene_errors.py (DEM), test_fesed_fluid_errors.py
+(fluid) and test_fesed_coupled_errors.py (coupled); this table is the overview, one or more cases per kind.
+Meshes: no scene key reads a mesh file yet (the channel and the column build their meshes), so there is
+no unreadable-mesh case at the CLI.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+from fesed.cli import main
+
+BED, TWO, SG = "bed-settle", "two-sphere-collision", "settling-grain"
+ONE_D, TWO_D = "stokes-layer-1dv", "stokes-layer"
+
+GOOD_FILE = """
+name = "file-scene"
+[run]
+t_end = 4e-6
+output_every = 2e-6
+[domain]
+lo = [0.0, 0.0, 0.0]
+hi = [1e-3, 1e-3, 1e-3]
+[contact]
+kn = 20.0
+restitution = 0.5
+friction = 0.4
+[dem]
+dt = 1e-6
+[[particles.list]]
+position = [5e-4, 5e-4, 5e-4]
+diameter = 2.7e-4
+density = 2650.0
+"""
+
+
+@dataclass(frozen=True)
+class Case:
+    """argv after ``run`` ({FILE}: the scene file written from ``text``; {OUT}: the output folder; {CKPT}:
+    a finished run with checkpoints); the key and the value the error must name; ``out``: how the output
+    folder is passed ("overwrite": --out OUT --overwrite; "given": argv names it; "readonly")."""
+
+    argv: tuple[str, ...]
+    key: str
+    value: str | None
+    text: str | None = None
+    out: str = "overwrite"
+    also: tuple[str, ...] = field(default=())
+
+
+def S(scene: str, *overrides: str, key: str, value: str | None, also=()) -> Case:
+    return Case((scene, *[a for o in overrides for a in ("--set", o)]), key, value, also=tuple(also))
+
+
+def F(text: str, key: str, value: str | None, also=()) -> Case:
+    return Case(("{FILE}",), key, value, text=text, also=tuple(also))
+
+
+CASES = {
+    # sizes, densities, stiffness
+    "negative grain diameter": S(BED, "particles.lattice.diameter=-2.7e-4", key="particles.lattice.diameter",
+                                 value="-0.00027", also=["(0, inf)", "units: m"]),
+    "zero grain diameter": S(TWO, "particles.list[0].diameter=0", key="particles.list[0].diameter",
+                             value="0"),
+    "zero lattice spacing": S(BED, "particles.lattice.spacing=0", key="particles.lattice.spacing", value="0"),
+    "zero-size domain": S(BED, "domain.hi=[0.0, 0.02673, 0.00594]", key="domain.hi[0]", value="0 m"),
+    "zero lattice count": S(BED, "particles.lattice.counts=[0, 31, 20]", key="particles.lattice.counts[0]",
+                            value="0"),
+    "negative density": S(TWO, "particles.list[1].density=-2650", key="particles.list[1].density",
+                          value="-2650", also=["units: kg/m3"]),
+    "zero lattice density": S(BED, "particles.lattice.density=0", key="particles.lattice.density", value="0"),
+    "negative fluid density": S(ONE_D, "fluid.column.rho=-1000", key="fluid.column.rho", value="-1000"),
+    "negative buoyancy density": S(BED, "body.buoyancy_density=-1", key="body.buoyancy_density", value="-1"),
+    "zero normal stiffness": S(BED, "contact.kn=0", key="contact.kn", value="0", also=["units: N/m"]),
+    "negative normal stiffness": S(TWO, "contact.kn=-20", key="contact.kn", value="-20"),
+    "negative tangential stiffness": S(BED, "contact.kt=-1", key="contact.kt", value="-1"),
+    "zero skin": S(BED, "dem.skin=0", key="dem.skin", value="0"),
+    # restitution in (0, 1], friction >= 0
+    "restitution zero": S(BED, "contact.restitution=0", key="contact.restitution", value="0",
+                          also=["(0, 1]"]),
+    "restitution above one": S(TWO, "contact.restitution=1.5", key="contact.restitution", value="1.5"),
+    "restitution negative": S(TWO, "contact.restitution=-0.3", key="contact.restitution", value="-0.3"),
+    "negative friction": S(BED, "contact.friction=-0.1", key="contact.friction", value="-0.1",
+                           also=["[0, inf)"]),
+    "negative wall friction": S(BED, "contact.wall_friction=-0.5", key="contact.wall_friction", value="-0.5"),
+    # time steps
+    "dt above t_c/10": S(BED, "dem.dt=2e-5", key="dem.dt", value="2e-05", also=["t_c/10", "units: s"]),
+    "negative dt": S(TWO, "dem.dt=-1e-6", key="dem.dt", value="-1e-06"),
+    "zero fluid dt": S(ONE_D, "fluid.column.dt=0", key="fluid.column.dt", value="0"),
+    "fluid dt not a multiple of dem.dt": S(SG, "dem.dt=3e-6", key="fluid.column.dt", value="3e-06"),
+    "zero output interval": S(BED, "run.output_every=0", key="run.output_every", value="0"),
+    "negative end time": S(TWO, "run.t_end=-1", key="run.t_end", value="-1"),
+    # particles outside the domain
+    "particle outside the domain": S(TWO, "particles.list[0].position=[0.5, 0, 0]",
+                                     key="particles.list[0].position", value="0.5"),
+    "lattice outside the domain": S(BED, "particles.lattice.origin=[0, 0.03, 0]", key="particles.lattice",
+                                    value="origin = [0, 0.03, 0] m", also=["outside the domain"]),
+    "grain above the fluid column": S(SG, "particles.list[0].position=[0.005, 0.03, 0.005]",
+                                      key="particles.list[0].position", value="0.03"),
+    # models by name
+    "unknown drag law": S(SG, "coupling.drag=stoke", key="coupling.drag", value="'stoke'",
+                          also=["did you mean 'stokes'"]),
+    "drag law in the wrong case": S(SG, "coupling.drag=Stokes", key="coupling.drag", value="'Stokes'"),
+    "unknown closure": S(ONE_D, "fluid.column.closure=k-omga", key="fluid.column.closure", value='"k-omga"'),
+    "unknown fluid mode": S(ONE_D, "fluid.mode=chanel", key="fluid.mode", value='"chanel"'),
+    "negative viscosity": S(ONE_D, "fluid.column.nu=-1e-6", key="fluid.column.nu", value="-1e-06"),
+    "eps_s cap above one": S(SG, "coupling.eps_s_cap=1.5", key="coupling.eps_s_cap", value="1.5"),
+    # wrong types
+    "string for a number": S(BED, 'run.t_end="soon"', key="run.t_end", value="soon",
+                             also=["expected a number"]),
+    "float for an integer": S(BED, "dem.threads=1.5", key="dem.threads", value="1.5",
+                              also=["expected an integer"]),
+    "integer for a boolean": S(TWO, "domain.periodic=[false, 1, false]", key="domain.periodic[1]", value="1",
+                               also=["expected a boolean"]),
+    "string for a number in a file": F(GOOD_FILE.replace("density = 2650.0", 'density = "heavy"'),
+                                       key="particles.list[0].density", value="heavy"),
+    "non-finite velocity": S(TWO, "particles.list[0].velocity=[nan, 0, 0]",
+                             key="particles.list[0].velocity[0]", value="nan"),
+    # missing and unknown keys
+    "missing required key": F(GOOD_FILE.replace("kn = 20.0\n", ""), key="contact.kn", value=None,
+                              also=["missing required key", "N/m"]),
+    "missing end time": F(GOOD_FILE.replace("t_end = 4e-6\n", ""), key="run.t_end", value=None,
+                          also=["missing required key"]),
+    "missing table": F(GOOD_FILE.replace("[contact]\nkn = 20.0\nrestitution = 0.5\nfriction = 0.4\n", ""),
+                       key="[contact]", value=None, also=["missing required table"]),
+    "unknown key by --set": S(BED, "contact.restitutoin=0.5", key="contact.restitutoin", value=None,
+                              also=["did you mean 'contact.restitution'"]),
+    "unknown key in a file": F(GOOD_FILE.replace("[dem]\n", "[dem]\nd_t = 1e-6\n"), key="dem.d_t", value=None,
+                               also=["unknown key"]),
+    # scene files
+    "missing scene file": Case(("{OUT}/../no-such-scene.toml",), key="no such scene file",
+                               value="no-such-scene.toml"),
+    "unreadable scene file (invalid TOML)": F(GOOD_FILE.replace("kn = 20.0", "kn = = 20"), key="invalid TOML",
+                                              value="line"),
+    # --set syntax
+    "--set without a value": S(BED, "run.t_end", key="--set", value="'run.t_end'", also=["KEY=VALUE"]),
+    "--set with a broken literal": S(BED, "run.t_end=[1,", key="run.t_end", value="'[1,'"),
+    # --checkpoint-every
+    "--checkpoint-every negative": Case((TWO, "--checkpoint-every", "-1"), "--checkpoint-every", "-1",
+                                        also=("units: s",)),
+    "--checkpoint-every zero": Case((TWO, "--checkpoint-every", "0"), "--checkpoint-every", "0"),
+    "--checkpoint-every not a number": Case((TWO, "--checkpoint-every", "often"), "--checkpoint-every",
+                                            "'often'"),
+    "--checkpoint-every NaN": Case((TWO, "--checkpoint-every", "nan"), "--checkpoint-every", "nan"),
+    "--checkpoint-every below one step": Case((TWO, "--checkpoint-every", "1e-9"), "--checkpoint-every",
+                                              "1e-09", also=("[8e-07, inf)",)),
+    "--checkpoint-every in channel mode": Case((TWO_D, "--checkpoint-every", "0.1"), "--checkpoint-every",
+                                               "'channel'"),
+    # --restart
+    "--restart of a folder without a checkpoint": Case(("--restart", "{OUT}"), "--restart", "{OUT}",
+                                                       out="given", also=("no checkpoint",)),
+    "--restart of a missing folder": Case(("--restart", "{OUT}/nowhere"), "--restart", "nowhere", out="given",
+                                          also=("no such folder",)),
+    "--restart with a scene": Case((TWO, "--restart", "{OUT}"), "SCENE", "'two-sphere-collision'",
+                                   out="given"),
+    "--restart with --out": Case(("--restart", "{CKPT}", "--out", "{OUT}"), "--out", "{OUT}", out="given"),
+    "--restart that changes the physics": Case(("--restart", "{CKPT}", "--set", "contact.kn=30"),
+                                               "contact.kn", "30", out="given", also=("differs", "20")),
+    "--restart that ends before its checkpoint": Case(("--restart", "{CKPT}", "--set", "run.t_end=1e-4"),
+                                                      "run.t_end", "0.0001", out="given",
+                                                      also=("[0.0004, inf)",)),
+    "--restart with a step that misses the checkpoint time": Case(
+        ("--restart", "{CKPT}", "--set", "dem.dt=7e-7", "--set", "run.t_end=8e-4"), "dem.dt", "7e-07",
+        out="given", also=("not a multiple",)),
+    # output folders
+    "output folder not writable": Case((TWO,), "output folder", "{OUT}", out="readonly",
+                                       also=("not writable",)),
+    "output folder is a file": Case((TWO, "--out", "{OUT}/sentinel.txt"), "output folder", "sentinel.txt",
+                                    out="given", also=("not a folder",)),
+    "output folder not empty, no --overwrite": Case((TWO, "--out", "{OUT}"), "output folder", "{OUT}",
+                                                    out="given", also=("not empty", "--overwrite")),
+}
+
+
+def tree(folder: Path) -> dict:
+    """Every file under ``folder``: relative path -> (bytes, modification time in ns)."""
+    return {str(p.relative_to(folder)): (p.read_bytes(), p.stat().st_mtime_ns)
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def checkpointed_run(tmp_path_factory) -> Path:
+    """A finished two-sphere run (t_end 4e-4 s) with checkpoints, to restart with bad arguments."""
+    out = tmp_path_factory.mktemp("ckpt") / "two"
+    assert main(["run", TWO, "--out", str(out), "--checkpoint-every", "1e-4", "--no-progress"]) == 0
+    return out
+
+
+def previous_run_folder(tmp_path: Path) -> Path:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "sentinel.txt").write_text("my notes: do not lose\n")
+    (out / "summary.json").write_text(json.dumps({"status": "ok", "scene_name": "earlier run"}) + "\n")
+    return out
+
+
+def _readonly_folder(tmp_path: Path) -> Path:
+    out = previous_run_folder(tmp_path)
+    os.chmod(out, 0o555)
+    if os.geteuid() != 0:
+        return out
+    os.chmod(out, 0o755)  # root writes anywhere by permission; use a place that refuses even root
+    probe = Path("/sys/fesed-badinput-probe")
+    try:
+        probe.mkdir()
+    except OSError:
+        return probe
+    probe.rmdir()
+    pytest.skip("no folder here refuses writing to root")
+
+
+@pytest.mark.parametrize("case", CASES.values(), ids=CASES.keys())
+def test_bad_input_is_one_clear_error_and_leaves_the_folder_alone(case, tmp_path, capsys, request):
+    out = _readonly_folder(tmp_path) if case.out == "readonly" else previous_run_folder(tmp_path)
+    ckpt = request.getfixturevalue("checkpointed_run") if any("{CKPT}" in a for a in case.argv) else None
+    path = tmp_path / "scene.toml"
+    if case.text is not None:
+        path.write_text(case.text)
+    subst = {"{FILE}": str(path), "{OUT}": str(out), "{CKPT}": str(ckpt)}
+
+    def fill(text):
+        for k, v in subst.items():
+            text = text.replace(k, v)
+        return text
+
+    argv = ["run", *map(fill, case.argv), "--no-progress"]
+    if case.out in ("overwrite", "readonly"):
+        argv += ["--out", str(out), "--overwrite"]
+    watched = [p for p in (out, ckpt) if p is not None and p.exists()]
+    before = [tree(p) for p in watched]
+
+    rc = main(argv)
+    err = capsys.readouterr().err
+
+    assert rc == 2, err
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fesed: error: "), err
+    for text in (case.key, case.value, *case.also):
+        if text is not None:
+            assert fill(text) in err, f"{fill(text)!r} not in the error:\n{err}"
+    assert [tree(p) for p in watched] == before, "the output folder changed"
+    if case.text is not None:
+        assert str(path) in err  # names the file
+    if case.out == "readonly" and out.parent == tmp_path:
+        os.chmod(out, 0o755)
+
+
+def test_the_table_covers_every_kind_the_issue_lists():
+    kinds = {
+        "negative or zero size": ["negative grain diameter", "zero grain diameter", "zero-size domain"],
+        "density": ["negative density", "zero lattice density"],
+        "stiffness": ["zero normal stiffness", "negative normal stiffness"],
+        "e outside (0, 1]": ["restitution zero", "restitution above one"],
+        "mu below 0": ["negative friction"],
+        "dt above the guard": ["dt above t_c/10"],
+        "particles outside the domain": ["particle outside the domain", "lattice outside the domain"],
+        "unknown drag law": ["unknown drag law"],
+        "unreadable or missing scene": ["missing scene file", "unreadable scene file (invalid TOML)"],
+        "wrong types": ["string for a number", "float for an integer", "integer for a boolean"],
+        "missing required keys": ["missing required key", "missing table"],
+        "unknown keys": ["unknown key by --set", "unknown key in a file"],
+        "output folder not writable": ["output folder not writable", "output folder is a file"],
+        "bad --set syntax": ["--set without a value", "--set with a broken literal"],
+        "bad --checkpoint-every": ["--checkpoint-every negative", "--checkpoint-every not a number"],
+        "--restart without a checkpoint": ["--restart of a folder without a checkpoint"],
+    }
+    assert all(name in CASES for names in kinds.values() for name in names)
+    assert len(CASES) >= 30

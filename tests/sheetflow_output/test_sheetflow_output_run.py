@@ -1,0 +1,202 @@
+"""A small coupled sheet-flow run end to end: recorder -> files -> ``fesed report`` (about 10 s).
+
+The run: 320 grains of d = 1 mm (one frozen square layer, four loose mobile layers) in an 8 d x 8 d
+periodic box under a 1DV laminar column 20 mm high, the wave of eq. 12 with T = 0.2 s, u1 = 0.5 m/s,
+u2 = 0.1 m/s (Shields number ~ 0.2: the top layers move), implicit drag, for two periods (spin-up: one).
+Everything is checked against numbers the test computes itself from the saved files:
+
+- net_rate is None at 1.5 T and, after 2 T, the trapezoid mean of transport.csv's q over period 1
+  (plain numpy sums); the summary's t and q are the CSV's;
+- the column-top velocity follows eq. 12 (to 1% of u1 + u2: the forcing reaches the run);
+- the particle transport rate from the averaged field and the grains' own sum V_p u_p,x / A below y_s
+  agree to 10% of the largest |q| (measured 5.7%; the filter across y_s), once the field's one-step lag
+  (it is of the grains at the step's start) is taken out;
+- every file is there; the force network has one line per contact of the saved snapshot;
+- the coordination numbers saved per grain equal a brute-force count of touching pairs (all pairs,
+  minimum image in x and z) of the saved positions;
+- the report's table reads back these numbers: the net rate and its percentage against the measured
+  45 mm^2/s (d = 1 mm is nearer the coarse case than the medium one), the PDF peaks at t/T = 0 from a
+  plain numpy histogram of the pooled values, the sheet-layer coordination number (grains below y_s
+  moving at >= 0.1 x the column-top speed) from the saved snapshot; a deleted figure is redrawn;
+- ``fesed report``: exit 0 on the run, 2 with a clear message on a missing folder or one without
+  sheet-flow outputs.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import re
+
+import meshio
+import numpy as np
+import pytest
+
+from fesed.averaging import AveragingParams
+from fesed.cli import main
+from fesed.closures import FluidForceConfig
+from fesed.column import ColumnConfig, ColumnSolver
+from fesed.coupling import ColumnFluid, CoupledSimulation, CouplingConfig
+from fesed.dem import DEM, ContactParams, PlaneWall, lattice_positions
+from fesed.sheetflow_output import SheetFlowRecorder
+
+D, N, H, T = 1.0e-3, 8, 0.02, 0.2
+L = N * D
+U1, U2 = 0.5, 0.1
+
+
+def small_sheet_flow() -> tuple[CoupledSimulation, float]:
+    frozen = lattice_positions((N, 1, N), spacing=D, origin=(D / 2, D / 2, D / 2))
+    mobile = lattice_positions((N, 4, N), spacing=D, origin=(D, 1.52 * D, D), jitter=0.03 * D, seed=3)
+    x = np.vstack([frozen, mobile])
+    is_frozen = np.r_[np.ones(len(frozen), bool), np.zeros(len(mobile), bool)]
+    dem = DEM(x, 0.5 * D, 2650.0, (0.0, 0.0, 0.0), (L, H, L), (True, False, True),
+              contact=ContactParams(kn=20.0, restitution=0.01, friction=0.4), dt=2e-5, skin=0.2 * D,
+              walls=(PlaneWall((0.0, 0.0, 0.0), (0.0, 1.0, 0.0)),), gravity=(0.0, -9.81, 0.0),
+              frozen=is_frozen)
+    cfg = ColumnConfig(H=H, n_cells=40, grading=1.0, period=T, u1=U1, u2=U2, dt=T / 100)
+    fluid = ColumnFluid(ColumnSolver(cfg, implicit_drag=True), L * L)
+    coupling = CouplingConfig(forces=FluidForceConfig(drag="syamlal-obrien"),
+                              averaging=AveragingParams(bandwidth=3 * D), threads=1, implicit_drag=True)
+    return CoupledSimulation(fluid, dem, coupling), float(mobile[:, 1].max() + D / 2)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sheetflow") / "run"
+    sim, y_bed = small_sheet_flow()
+    rec = SheetFlowRecorder(sim, out, period=T, y_bed=y_bed, diameter=D)
+    mid = {}
+
+    def step(s):
+        rec.after_step()
+        if abs(s.t - 1.5 * T) < 0.5 * s.fluid.dt:
+            mid.update(rec.transport_summary())
+
+    sim.run(until=2 * T, callback=step)
+    result = rec.finish()
+    return out, result, mid, y_bed
+
+
+def _csv(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return {h: np.array([float(r[k]) for r in rows[1:]]) for k, h in enumerate(rows[0])}
+
+
+def test_net_rate_is_null_before_a_whole_period_after_spin_up_then_the_period_mean(run):
+    out, result, mid, _ = run
+    assert mid["net_rate"] is None and mid["periods_averaged"] == 0
+    tr = _csv(out / "transport.csv")
+    assert np.allclose(np.diff(tr["t_s"]), T / 100)                      # sampled every T/100
+    one = (tr["t_s"] >= T - 1e-9) & (tr["t_s"] <= 2 * T + 1e-9)
+    q = tr["q_fluid_m2_s"][one]
+    assert q.size == 101
+    mean = (q.sum() - 0.5 * (q[0] + q[-1])) / 100                         # trapezoid, by hand
+    s = result["transport"]
+    assert s["net_rate"] == pytest.approx(mean, rel=1e-9)
+    assert s["periods_averaged"] == 1 and s["per_period"][0]["period"] == 1
+    assert s["t"] == list(tr["t_s"]) and s["q"] == list(tr["q_fluid_m2_s"])
+    assert np.max(np.abs(tr["q_fluid_m2_s"])) > 1e-4                      # grains really moved
+    # the column top follows eq. 12
+    assert np.max(np.abs(tr["u_top_m_s"] - tr["u_eq12_m_s"])) < 0.01 * (U1 + U2)
+    w = 2 * np.pi / T
+    assert np.allclose(tr["u_eq12_m_s"], U1 * np.sin(w * tr["t_s"]) - U2 * np.cos(2 * w * tr["t_s"]))
+    # field and grains versions of the particle transport rate
+    # (the field of the sample at t_k+1 is of the grains at t_k: compared one sample apart)
+    qp, qg = tr["q_particle_m2_s"], tr["q_grains_m2_s"]
+    assert np.max(np.abs(qp[1:] - qg[:-1])) < 0.1 * np.max(np.abs(qp))             # measured 5.7%
+
+
+def test_files_and_force_network(run):
+    out, result, _, _ = run
+    names = {p.name for p in out.iterdir()}
+    tags = ["0.00", "0.21", "0.50", "0.71"]
+    expected = {"transport.csv", "profiles.npz", "profiles.csv", "sheetflow.json", "force_network.pvd"}
+    expected |= {f"micro_{t}.npz" for t in tags} | {f"force_network_{t}.vtu" for t in tags}
+    assert expected <= names
+    assert len(result["plots"]) == 8 and set(result["plots"]) <= names
+    assert json.loads((out / "sheetflow.json").read_text())["plots"] == result["plots"]
+    for t in tags:
+        net = meshio.read(out / f"force_network_{t}.vtu")
+        m = np.load(out / f"micro_{t}.npz")
+        assert len(net.cells_dict["line"]) == len(m["i"]) > 0
+        f = net.cell_data["force"][0]
+        assert np.allclose(f, np.linalg.norm(m["fn"], axis=1))
+    assert result["sheetflow"]["micro"]["0.21"]["captures"] == 1
+    assert result["sheetflow"]["micro"]["0.00"]["captures"] == 2             # t = T and t = 2 T
+
+
+def test_coordination_numbers_equal_a_brute_force_count(run):
+    out = run[0]
+    for t in ("0.00", "0.21"):
+        m = np.load(out / f"micro_{t}.npz")
+        x, r = m["x"], m["radius"]
+        d = x[:, None, :] - x[None, :, :]
+        box = m["hi"] - m["lo"]
+        for a in (0, 2):
+            d[..., a] -= box[a] * np.round(d[..., a] / box[a])
+        touch = np.linalg.norm(d, axis=2) < (r[:, None] + r[None, :])
+        np.fill_diagonal(touch, False)
+        assert np.array_equal(m["cn"], touch.sum(axis=1))
+        mobile = ~m["frozen"]
+        n_mob = int(mobile.sum())
+        assert np.array_equal(m["pool_cn"][-n_mob:], m["cn"][mobile])      # the last capture's, pooled
+
+
+def _table(report: str) -> dict[str, list[str]]:
+    rows = {}
+    for line in report.splitlines():
+        if line.startswith("| ") and not line.startswith("| quantity"):
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            rows[cells[0]] = cells[1:]
+    return rows
+
+
+def test_report_reads_back_the_run(run):
+    out, result, _, y_bed = run
+    (out / "fig5_transport_rate.png").unlink()
+    assert main(["report", str(out)]) == 0
+    assert (out / "fig5_transport_rate.png").is_file()
+    text = (out / "report.md").read_text()
+    rows = _table(text)
+    net = result["transport"]["net_rate"] * 1e6
+    measured = rows["net transport rate, measured (Malarkey et al. 2009), coarse sand [mm^2/s]"]
+    assert float(measured[0]) == 45.0
+    assert float(measured[1]) == pytest.approx(net, rel=1e-3)
+    assert float(measured[2]) == pytest.approx(net - 45.0, rel=1e-2)
+    pct = 100 * (net / 45.0 - 1)
+    assert f"{pct:+.1f}%" in measured[3] and measured[3].startswith("pass" if abs(pct) <= 15 else "FAIL")
+    assert float(rows["net transport rate, SediFoam (the paper), coarse sand [mm^2/s]"][0]) == 44.0
+    m0 = np.load(out / "micro_0.00.npz")
+    for key, label, bins in (("pool_phi_v", "Voronoi volume fraction", np.linspace(0, 1, 101)),
+                             ("pool_cn", "coordination number", np.arange(-0.5, 16.5, 1.0)),
+                             ("pool_fn_over_mg", "F_n / (m g)", np.linspace(0, 50, 201))):
+        counts, edges = np.histogram(m0[key][np.isfinite(m0[key])], bins=bins)
+        peak = 0.5 * (edges[counts.argmax()] + edges[counts.argmax() + 1])
+        row = rows[f"PDF peak of the {label} at t/T = 0"] if "F_n" not in label else rows[
+            "PDF peak of F_n / (m g) at t/T = 0"]
+        assert float(row[1]) == pytest.approx(peak, abs=1e-9), label
+    # the sheet-flow layer's coordination number at t/T = 0.21, from the pooled heights
+    prof = np.load(out / "profiles.npz")
+    a = list(prof["phases"]).index(0.21)
+    eps, y = prof["eps_s"][a], prof["y_abs"]
+    k = int(np.argmax(eps)) + int(np.flatnonzero(eps[np.argmax(eps):] < 0.08)[0])
+    y_s = np.interp(0.08, [eps[k], eps[k - 1]], [y[k], y[k - 1]])
+    m = np.load(out / "micro_0.21.npz")
+    mobile = ~m["frozen"]
+    moving = np.abs(m["v"][mobile, 0]) >= 0.1 * abs(float(m["u_top"]))     # one capture: the snapshot's
+    assert np.array_equal(moving, m["pool_moving"]) and moving.sum() > 10
+    layer = moving & (m["x"][mobile, 1] <= y_s)
+    row = rows["mean coordination number in the sheet-flow layer at t/T = 0.21"]
+    assert float(row[1]) == pytest.approx(m["pool_cn"][layer].mean(), rel=1e-3)
+    assert row[3].startswith("pass" if m["pool_cn"][layer].mean() > 1 else "FAIL")
+    assert re.search(r"!\[figure 5\]\(fig5_transport_rate\.png\)", text)
+
+
+def test_report_command_fails_clearly_without_sheet_flow_outputs(tmp_path, capsys):
+    assert main(["report", str(tmp_path / "missing")]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+    (tmp_path / "summary.json").write_text('{"status": "ok"}')
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "no sheet-flow outputs" in err and str(tmp_path) in err

@@ -6,7 +6,7 @@ if __name__ != "fesed.dem":
 from .build import hexagonal_layer, lattice_positions
 from .engine import DEM, Contacts, TimeStepError
 from .measure import slab_mean, slab_solid_fraction
-from .params import ContactParams, PlaneWall, contact_time, damping_ratio, normal_damping
+from .params import ContactParams, PlaneWall, contact_time, damping_ratio, max_steps_fraction, normal_damping
 
 __all__ = ["DEM", "Contacts", "TimeStepError", "ContactParams", "PlaneWall", "contact_time", "damping_ratio",
-           "normal_damping", "lattice_positions", "hexagonal_layer", "slab_solid_fraction", "slab_mean"]
+           "max_steps_fraction", "normal_damping", "lattice_positions", "hexagonal_layer", "slab_solid_fraction", "slab_mean"]

@@ -12,7 +12,7 @@ import numpy as np
 from . import contact as ck
 from . import integrate as ik
 from . import neighbor as nk
-from .params import ContactParams, PlaneWall, contact_time
+from .params import ContactParams, PlaneWall, contact_time, max_steps_fraction
 
 
 class TimeStepError(ValueError):
@@ -73,7 +73,7 @@ class DEM:
                 raise ValueError(f"periodic length along axis {a} = {self.hi[a] - self.lo[a]:g} m must exceed "
                                  f"2 (d_max + skin) = {2 * self.cutoff:g} m")
         mass = density * (4.0 / 3.0 * math.pi) * radius**3
-        self._check_time_step(mass.min() if n else 1.0)
+        self._check_time_step(mass.min() if n else 1.0, bool(predict_velocity))
 
         self._cap = max(16, int(n * 1.25) + 16)
         self._alloc_rows(self._cap)
@@ -129,12 +129,14 @@ class DEM:
             self._wall_shear[:] = 0.0
 
     # ---------------------------------------------------------------- set-up
-    def _check_time_step(self, m_min):
+    def _check_time_step(self, m_min, predict_velocity=True):
         tc = contact_time(self.contact.kn, 0.5 * m_min, self.contact.restitution)
         self.t_contact = tc
-        if self.dt > tc / 10.0:
-            raise TimeStepError(f"DEM time step dt = {self.dt:g} s is t_c/{tc / self.dt:.1f}; allowed dt <= t_c/10 "
-                                f"= {tc / 10:g} s (t_c = {tc:g} s from kn, the lightest pair and e)")
+        k = max_steps_fraction(predict_velocity)
+        if self.dt > tc / k:
+            raise TimeStepError(f"DEM time step dt = {self.dt:g} s is t_c/{tc / self.dt:.1f}; allowed dt <= t_c/{k:g} "
+                                f"= {tc / k:g} s (t_c = {tc:g} s from kn, the lightest pair and e"
+                                + ("; t_c/10 with predict_velocity=False" if predict_velocity else "") + ")")
         if self.dt > tc / 50.0:
             warnings.warn(f"DEM time step dt = {self.dt:g} s is t_c/{tc / self.dt:.1f} (> t_c/50): collisions are "
                           "resolved by fewer than 50 steps", stacklevel=3)

@@ -81,6 +81,16 @@ def contact_time(kn: float, m_eff: float, e: float) -> float:
     return math.pi / (math.sqrt(kn / m_eff) * math.sqrt(1.0 - zeta * zeta))
 
 
+def max_steps_fraction(predict_velocity: bool) -> float:
+    """The DEM time-step guard: dt may not exceed t_c / this number.
+
+    10 for LAMMPS's half-step dashpot velocity. 20 with the second-order velocity estimate (the default),
+    whose stability region is smaller: a settling e = 0.01 bed gains energy from dt = t_c/15 and runs away
+    at t_c/10 (benchmarks/stability_map.py), while it stays stable at t_c/20.
+    """
+    return 20.0 if predict_velocity else 10.0
+
+
 @dataclass(frozen=True)
 class PlaneWall:
     """Infinite plane wall through `point` [m] with unit `normal` pointing into the domain."""

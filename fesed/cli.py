@@ -166,9 +166,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         kept = preserve_previous_outputs(out_dir, len(restart.meta.get("restarts", [])) + 1)
         print(f"fesed: restarting {scene.name} from {restart.path} (t = {restart.meta['time']:.6g} s, step "
               f"{restart.meta['step']})" + (f"; previous {', '.join(kept)} kept" if kept else ""), flush=True)
-    if parallel.world() is not None and scene.kind != "dem":
-        return _error(f"scene {scene.name!r} ({scene.kind}): several MPI ranks run DEM-only scenes so far; "
-                      f"run it without mpirun")
+    if parallel.world() is not None and scene.kind == "coupled":
+        # (DEM-only scenes: slab-decomposed DEM; fluid-only scenes: DOLFINx's mesh, unchanged)
+        return _error(f"scene {scene.name!r} (coupled): the coupled runner does not run on several MPI ranks "
+                      f"yet (DEM-only scenes do); run it without mpirun")
     if scene.kind == "fluid":
         return _run_fluid(scene, out_dir, args)
     if scene.kind == "coupled":

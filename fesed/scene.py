@@ -217,7 +217,7 @@ class Body:
 class DemSettings:
     """DEM integration settings."""
 
-    dt: float = param("time step; at most t_c/10 (error), t_c/50 recommended", "s", gt=0)
+    dt: float = param("time step; at most t_c/20 (t_c/10 with predict_velocity = false; error), t_c/50 recommended", "s", gt=0)
     skin: float | None = param(
         "neighbour-list skin distance", "m", default=None, gt=0, derived="0.2 x largest diameter"
     )

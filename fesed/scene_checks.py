@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fesed.column.config import ColumnConfig
-from fesed.dem.params import contact_time  # the engine's t_c, so the scene's dt guard and the engine's agree
+from fesed.dem.params import contact_time, max_steps_fraction  # the engine's t_c, so the scene's dt guard and the engine's agree
 from fesed.fluid.config import (
     SUBSOLVES,
     ChannelConfig,
@@ -463,15 +463,17 @@ def _check_list(scene: Scene) -> list[str]:
 
 def _check_time(scene: Scene) -> list[str]:
     t_c, errs = scene_contact_time(scene), []
-    if scene.dem.dt > t_c / 10.0:
+    k = max_steps_fraction(scene.dem.predict_velocity)
+    if scene.dem.dt > t_c / k:
         errs.append(
             out_of_range(
                 "dem.dt",
                 scene.dem.dt,
-                Interval(0.0, t_c / 10.0, lo_open=True),
+                Interval(0.0, t_c / k, lo_open=True),
                 "s",
-                f"it must not exceed t_c/10, where t_c = {fmt(t_c)} s is the contact time "
-                f"of the lightest pair (contact.kn, contact.restitution, particle mass)",
+                f"it must not exceed t_c/{k:g}, where t_c = {fmt(t_c)} s is the contact time "
+                f"of the lightest pair (contact.kn, contact.restitution, particle mass)"
+                + ("; t_c/10 with dem.predict_velocity = false" if scene.dem.predict_velocity else ""),
             )
         )
     if scene.run.t_end < scene.dem.dt:

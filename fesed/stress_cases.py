@@ -219,7 +219,7 @@ def coupled_density(ratio: float, fluid_dt: float = 2e-4, t_end: float = 0.03,
 
     rho_s = ratio * RHO_F
     H, W = 0.02, 0.01
-    dem_dt = 2e-6
+    dem_dt = 1e-6  # t_c/28 for the lightest grain (ratio 0.1): within the t_c/20 guard
     column = ColumnConfig(H=H, n_cells=40, grading=0.0, nu=1e-6, rho=RHO_F, period=None, dpdx=0.0,
                           dt=fluid_dt, closure="laminar")
     bed = BedConfig(x=np.array([[0.5 * W, 0.5 * H, 0.5 * W]]), lo=(0, 0, 0), hi=(W, H, W), radius=0.5 * D,
@@ -327,7 +327,7 @@ def dense_simulation(eps_f: float, fluid_dt: float, implicit: bool, cap: float =
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         dem = DEM(x, 0.5 * d, RHO_S, (0, 0, 0), (W, H, W), (True, False, True),
-                  contact=ContactParams(kn=20.0, restitution=0.01, friction=0.4), dt=1e-4, skin=0.2 * d,
+                  contact=ContactParams(kn=20.0, restitution=0.01, friction=0.4), dt=5e-5, skin=0.2 * d,
                   walls=(PlaneWall((0, 0, 0), (0, 1, 0)),), gravity=(0, 0, 0), frozen=np.ones(len(x), bool))
         cfg = ColumnConfig(H=H, n_cells=40, grading=0.0, period=None, dpdx=dpdx, dt=fluid_dt,
                            closure="laminar")

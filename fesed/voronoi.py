@@ -81,7 +81,7 @@ def voronoi_cell_volumes(x, lo, hi, periodic=(True, False, True), *, margin=None
     centre = 0.5 * (lo + hi)  # Qhull works on coordinates about the box centre
     xl, lol, hil = x - centre, lo - centre, hi - centre
     spacing = (np.prod(length) / n) ** (1.0 / 3.0)
-    m0 = 2.0 * spacing if margin is None else float(margin)
+    m0 = 3.5 * spacing if margin is None else float(margin)
     m_lo = np.full(3, m0)
     m_hi = np.full(3, m0)
     wall = ~periodic

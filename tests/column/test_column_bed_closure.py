@@ -155,7 +155,7 @@ def test_drag_damping_decays_k_at_two_beta_over_rho(eps_f):
     np.testing.assert_allclose(om_d, om_0, rtol=2e-3)
     # d/dt ln(k_d / k_0) = -2 beta (1 - t_mf) / (rho eps_f) (the eps_f-weighted k equation)
     rate = -np.polyfit(t, np.log(k_d / k_0), 1)[0]
-    assert rate == pytest.approx(2.0 * beta / (RHO * eps_f), rel=0.02)
+    assert rate == pytest.approx(2.0 * beta / (RHO * eps_f), rel=5e-3)
 
 
 def test_drag_damping_of_omega_follows_its_ode():

@@ -71,8 +71,13 @@ def test_time_step_guard():
     tc = contact_time(KN, MASS / 2, 0.5)
     kw = dict(contact=ContactParams(KN, 0.5, 0.4), skin=0.1 * D)
     x = np.array([[0.0, 0.0, 0.0]])
+    # t_c/20 with the default second-order dashpot velocity, t_c/10 with LAMMPS's half-step one
+    with pytest.raises(TimeStepError, match="t_c/20"):
+        DEM(x, D / 2, RHO, (-D,) * 3, (D,) * 3, dt=tc / 19, **kw)
+    with pytest.warns(UserWarning, match="t_c/50"):
+        DEM(x, D / 2, RHO, (-D,) * 3, (D,) * 3, dt=tc / 19, predict_velocity=False, **kw)
     with pytest.raises(TimeStepError, match="t_c/10"):
-        DEM(x, D / 2, RHO, (-D,) * 3, (D,) * 3, dt=tc / 9, **kw)
+        DEM(x, D / 2, RHO, (-D,) * 3, (D,) * 3, dt=tc / 9, predict_velocity=False, **kw)
     with pytest.warns(UserWarning, match="t_c/50"):
         DEM(x, D / 2, RHO, (-D,) * 3, (D,) * 3, dt=tc / 30, **kw)
 

@@ -29,7 +29,7 @@ OVERRIDE_CASES = {
     "restitution above one": (BED, ["contact.restitution=1.5"], ["contact.restitution = 1.5", "(0, 1]"]),
     "negative friction": (BED, ["contact.friction=-0.1"], ["contact.friction = -0.1", "[0, inf)"]),
     "zero stiffness": (BED, ["contact.kn=0"], ["contact.kn = 0", "(0, inf)", "N/m"]),
-    "dt above t_c/10": (BED, ["dem.dt=2e-5"], ["dem.dt = 2e-05", "(0, 1.45666e-05]", "units: s", "t_c/10"]),
+    "dt above t_c/20": (BED, ["dem.dt=2e-5"], ["dem.dt = 2e-05", "(0, 7.28331e-06]", "units: s", "t_c/20"]),
     "zero threads": (BED, ["dem.threads=0"], ["dem.threads = 0", "[1, inf)"]),
     "particle outside domain": (
         TWO,

@@ -59,10 +59,11 @@ def voronoi_cell_volumes(x, lo, hi, periodic=(True, False, True), *, margin=None
     """Voronoi cell volume [m^3] of every centre (N,) in the box [lo, hi] with periodic axes and walls.
 
     x: centres [m] (N, 3), inside the box on wall axes (periodic coordinates are wrapped); lo, hi [m] (3,);
-    periodic: three bools; margin: first image margin [m] (default: twice the mean spacing
-    (V_box/N)^(1/3), plus the empty gap between the particles and each wall); it grows where the check
-    asks. return_info: also return a dict with the passes made, the margins [m] (lo and hi, (2, 3)) and
-    the number of points triangulated. The volumes sum to the box volume.
+    periodic: three bools; margin: first image margin [m] beyond the empty gap between the particles and
+    each wall (default: a few mean spacings (V_box/N)^(1/3), more sideways when a wall is far above the
+    particles); it grows where the check asks. return_info: also return a dict with the passes made, the
+    margins [m] (lo and hi, (2, 3)) and the number of points triangulated. The volumes sum to the box
+    volume.
     """
     x = np.array(x, dtype=np.float64).reshape(-1, 3)
     lo = np.asarray(lo, dtype=np.float64).reshape(3)
@@ -81,12 +82,23 @@ def voronoi_cell_volumes(x, lo, hi, periodic=(True, False, True), *, margin=None
     centre = 0.5 * (lo + hi)  # Qhull works on coordinates about the box centre
     xl, lol, hil = x - centre, lo - centre, hi - centre
     spacing = (np.prod(length) / n) ** (1.0 / 3.0)
-    m0 = 3.5 * spacing if margin is None else float(margin)
-    m_lo = np.full(3, m0)
-    m_hi = np.full(3, m0)
     wall = ~periodic
-    m_lo[wall] += xl[:, wall].min(axis=0) - lol[wall]
-    m_hi[wall] += hil[wall] - xl[:, wall].max(axis=0)
+    gap_lo, gap_hi = np.zeros(3), np.zeros(3)  # empty space between the particles and each wall
+    gap_lo[wall] = xl[:, wall].min(axis=0) - lol[wall]
+    gap_hi[wall] = hil[wall] - xl[:, wall].max(axis=0)
+    if margin is None:
+        # the cells of the outermost grains reach across an empty gap g to the wall, and there a grain
+        # standing out by h above its neighbours owns a patch ~sqrt(2 g h) wide: widen the sides by that
+        spread = 0.0
+        for a in np.flatnonzero(wall):
+            for sign, gap in ((-1.0, gap_lo[a]), (1.0, gap_hi[a])):
+                spread = max(spread, np.sqrt(2.0 * gap * _relief(sign * xl[:, a], np.delete(xl, a, axis=1),
+                                                                   2.0 * spacing)))
+        side = np.minimum(2.5 * spacing + spread, np.maximum(2.5 * spacing, length))
+        m_lo = np.where(wall, gap_lo + 1.5 * spacing, side)
+        m_hi = np.where(wall, gap_hi + 1.5 * spacing, side)
+    else:
+        m_lo, m_hi = gap_lo + float(margin), gap_hi + float(margin)
     coords = [_AxisCoordinates(xl[:, a], lol[a], hil[a], periodic[a]) for a in range(3)]
 
     for npass in range(1, _MAX_PASSES + 1):
@@ -118,6 +130,16 @@ def voronoi_cell_volumes(x, lo, hi, periodic=(True, False, True), *, margin=None
     if return_info:
         return vol, {"passes": npass, "margin": np.stack([m_lo, m_hi]), "points": len(pts)}
     return vol
+
+
+def _relief(height, lateral, cell):
+    """How far the highest particle stands out [m]: max height minus the 10th percentile of the column
+    tops, the columns being cells of width ``cell`` [m] in the two lateral coordinates (N, 2)."""
+    col = np.floor((lateral - lateral.min(axis=0)) / cell).astype(np.int64)
+    key = col[:, 0] * (col[:, 1].max() + 1) + col[:, 1]
+    tops = np.full(key.max() + 1, -np.inf)
+    np.maximum.at(tops, key, height)
+    return float(height.max() - np.percentile(tops[np.isfinite(tops)], 10.0))
 
 
 def _with_images(x, lo, hi, periodic, m_lo, m_hi):

@@ -187,3 +187,19 @@ def test_centres_outside_the_walls_are_rejected():
     x[0, 1] = HI[1] + 0.01
     with pytest.raises(ValueError, match="strictly inside"):
         voronoi_cell_volumes(x, LO, HI, (True, False, True))
+
+
+def test_small_first_margin_grows_until_cells_are_exact(settled_bed, monkeypatch):
+    """Started with images only 0.05 d deep, the check grows the margins until every cell is exact;
+    without the check the same start gives wrong cells (so the check is what makes them right)."""
+    import fesed.voronoi as vor
+
+    b = settled_bed
+    args = (b["x"], b["lo"], b["hi"], b["periodic"])
+    ref = voronoi_cell_volumes(*args)
+    grown, info = voronoi_cell_volumes(*args, margin=0.05 * D, return_info=True)
+    assert info["passes"] >= 2
+    np.testing.assert_allclose(grown, ref, rtol=1e-12)
+    monkeypatch.setattr(vor, "_margin_shortfall", lambda *a: (np.zeros(3), np.zeros(3)))
+    unchecked = voronoi_cell_volumes(*args, margin=0.05 * D)
+    assert np.max(np.abs(unchecked - ref) / ref) > 1e-3

@@ -124,6 +124,15 @@ def measure(sim, steps: int, warmup: int) -> dict:
     }
 
 
+def median_run(case: str, sim, setup: dict, args) -> dict:
+    """``args.repeats`` timed blocks one after another; the block of median coupling share, all shares."""
+    blocks = [measure(sim, args.steps, args.warmup if k == 0 else 0) for k in range(args.repeats)]
+    shares = [b["coupling_share"] for b in blocks]
+    res = blocks[int(np.argsort(shares)[len(shares) // 2])]
+    return {"case": case, **setup, **res, "coupling_share_blocks": shares,
+            "bandwidth_m": sim.averager.params.bandwidth, "averaging_steps": sim.averager.params.steps}
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--layers", default="20,13,20;40,13,40",
@@ -148,22 +157,12 @@ def main(argv=None) -> dict:
     for spec in args.layers.split(";"):
         layers = tuple(int(v) for v in spec.split(","))
         sim, setup = dense_column(layers, cells=args.cells, q=args.q, threads=threads)
-        blocks = [measure(sim, args.steps, args.warmup if k == 0 else 0) for k in range(args.repeats)]
-        shares = [b["coupling_share"] for b in blocks]
-        res = blocks[int(np.argsort(shares)[len(shares) // 2])]
-        runs.append({"case": "1DV column, dense bed", **setup, **res, "coupling_share_blocks": shares,
-                     "bandwidth_m": sim.averager.params.bandwidth,
-                     "averaging_steps": sim.averager.params.steps})
+        runs.append(median_run("1DV column, dense bed", sim, setup, args))
     if args.channel:
         layers = tuple(int(v) for v in args.channel.split(","))
         cells = tuple(int(v) for v in args.channel_cells.split(","))
         sim, setup = dense_channel(layers, cells=cells, threads=threads)
-        blocks = [measure(sim, args.steps, args.warmup if k == 0 else 0) for k in range(args.repeats)]
-        shares = [b["coupling_share"] for b in blocks]
-        res = blocks[int(np.argsort(shares)[len(shares) // 2])]
-        runs.append({"case": "2D VANS channel, dense bed", **setup, **res, "coupling_share_blocks": shares,
-                     "bandwidth_m": sim.averager.params.bandwidth,
-                     "averaging_steps": sim.averager.params.steps})
+        runs.append(median_run("2D VANS channel, dense bed", sim, setup, args))
     out = {"benchmark": "coupled_step", "d_m": D, "rho_s": RHO_S,
            "fluid_dt_s": FLUID_DT, "dem_dt_s": DEM_DT, "substeps": round(FLUID_DT / DEM_DT),
            "drag": "syamlal-obrien", "inflow_m_s": args.q, "target_share": 0.15,

@@ -49,9 +49,15 @@ over all ranks, by the side with the smaller id). Phase timers added to the engi
 rebuild decision, where waiting for a slower rank shows), ``migrate`` and ``halo`` (both inside
 ``neighbor``); ``ghosts`` is the per-step halo exchange.
 
+Checkpoints. :meth:`DistributedDEM.get_state` gathers every rank's own state (the serial engine's rows,
+ghosts, Verlet list and contact history as they are, plus masses, cuts, the per-step exchange's rows,
+counters and ``carried``) to rank 0 as one list; :meth:`~DistributedDEM.set_state` gives each rank its
+part back and sets the exchange up again, so a run restarted on the same number of ranks continues bit
+for bit (the list is rebuilt at the same steps, every sum in the same order). Another rank count is
+refused (a redistribution would rebuild the lists: a new summation order, round-off apart).
+
 Limits: one cut axis (the slab count is at most Lx / (2 d_max + skin)); the engine is built from the
-global arrays on every rank; ``get_state``/``set_state`` (checkpoints) are per rank and not yet wired for
-several ranks.
+global arrays on every rank; checkpoints restart on the rank count that wrote them.
 """
 from __future__ import annotations
 
@@ -472,9 +478,14 @@ class DistributedDEM(DEM):
         nk.update_ghosts(self._x, self._v, self._omega, base, g, self._src, self._shift)
         self._gl, self._gx, self._g_local = gl, gx, g
         self.ng = gx + g
-        # persistent requests of the per-step exchange (x, v, omega of the same rows until the next rebuild)
+        self._exchange_requests()
+
+    def _exchange_requests(self):
+        """Persistent requests of the per-step exchange (x, v, omega of the rows _idx_r, _idx_l to the
+        neighbours, into the ghost rows from the left and right) until the next rebuild."""
         for r in self._reqs:
             r.Free()
+        gl, gr = self._gl, self._gx - self._gl
         self._send_r = np.zeros((self._idx_r.size, 9))
         self._send_l = np.zeros((self._idx_l.size, 9))
         self._recv_l = np.zeros((gl, 9))
@@ -542,6 +553,63 @@ class DistributedDEM(DEM):
         n = self.n
         unpack_state(self._recv_l, self._x, self._v, self._omega, n)
         unpack_state(self._recv_r, self._x, self._v, self._omega, n + self._gl)
+        nk.update_ghosts(self._x, self._v, self._omega, n + self._gx, self._g_local, self._src, self._shift)
+
+    # ------------------------------------------------------------ checkpoint (collective)
+    # A rank's state: the serial engine's (its rows, owned and ghost, pending forces, external loads, Verlet
+    # list with reference positions, ghost map and contact history, counters), plus the owned masses (they
+    # migrate), the cuts, the rows sent to the neighbours every step and the ghost counts (the per-step
+    # exchange is set up again from them), the migration counters and the callers' carried arrays. The
+    # global bookkeeping (count, id checksums, id base) follows from the scene and is checked.
+    RANK_ARRAYS = ("_mass", "_cuts", "_idx_r", "_idx_l")
+    RANK_SCALARS = ("_gl", "_gx", "_g_local", "_stray", "migrated", "n_global", "_id_sum", "_id_hash")
+
+    def get_state(self) -> dict | None:
+        """Every rank's state (the list "ranks", in rank order) on rank 0, None on the others (collective).
+        :meth:`set_state` on the same number of ranks continues bit for bit."""
+        local = DEM.get_state(self)
+        local.update({k: getattr(self, k).copy() for k in self.RANK_ARRAYS})
+        local.update({k: int(getattr(self, k)) for k in self.RANK_SCALARS})
+        local["carried"] = {k: v.copy() for k, v in self.carried.items()}
+        local["rank"] = self.rank
+        parts = self.comm.gather(local, root=0)
+        if parts is None:
+            return None
+        return {"decomposition": "slabs along x", "size": self.size, "ranks": parts}
+
+    def set_state(self, state: dict) -> None:
+        """Continue from :meth:`get_state` of an engine built from the same scene on as many ranks: this
+        rank takes its own part (rows, list, ghosts, history as saved: the list is rebuilt at the same steps
+        and every sum is taken in the same order as in the saved run). ValueError (on every rank) for a
+        serial engine's state or another rank count."""
+        ranks = state.get("ranks") if isinstance(state, dict) else None
+        if ranks is None:
+            raise ValueError(f"DistributedDEM.set_state: the state is a serial engine's (1 rank); restart it "
+                             f"without mpirun, or start a new run on {self.size} ranks")
+        if len(ranks) != self.size:
+            raise ValueError(f"DistributedDEM.set_state: the state was saved on {len(ranks)} MPI ranks, this "
+                             f"run has {self.size}; restart with mpirun -n {len(ranks)}")
+        s = ranks[self.rank]
+        if (int(s["n_global"]), int(s["_id_sum"]), int(s["_id_hash"])) != (self.n_global, self._id_sum,
+                                                                            self._id_hash):
+            raise ValueError(f"DistributedDEM.set_state: the saved engine has {int(s['n_global'])} particles "
+                             f"(or other ids) than this one ({self.n_global}); build it from the same scene")
+        self._load_state(s)
+        for k in self.RANK_ARRAYS:
+            setattr(self, k, np.array(s[k]))
+        self._idx_r = self._idx_r.astype(np.int64)
+        self._idx_l = self._idx_l.astype(np.int64)
+        for k in self.RANK_SCALARS:
+            setattr(self, k, int(s[k]))
+        self.carried.clear()
+        self.carried.update({k: np.array(v) for k, v in s["carried"].items()})
+        self._partitioned = True
+        self._neighbours()
+        self._exchange_requests()
+
+    def _refresh_images(self):
+        """The local periodic images (of owned and x-ghost rows) refreshed; not collective."""
+        n = self.n
         nk.update_ghosts(self._x, self._v, self._omega, n + self._gx, self._g_local, self._src, self._shift)
 
     # ------------------------------------------------------------ global views (collective)

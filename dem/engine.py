@@ -198,6 +198,14 @@ class DEM:
     def _update_ghosts(self):
         nk.update_ghosts(self._x, self._v, self._omega, self.n, self.ng, self._src, self._shift)
 
+    def _refresh_images(self):
+        """The ghost rows set to the owned rows' current state (local)."""
+        nk.update_ghosts(self._x, self._v, self._omega, self.n, self.ng, self._src, self._shift)
+
+    def refresh_ghosts(self):
+        """Every ghost row set to its owner's current state (collective for an MPI subdomain)."""
+        self._update_ghosts()
+
     def _external(self):
         """(f_ext, t_ext, has_ext) as the kernels take them."""
         if self._f_ext is None:
@@ -311,6 +319,11 @@ class DEM:
         if n != self.n or not np.array_equal(state["_radius"][:n], self._radius[:n]):
             raise ValueError(f"DEM.set_state: the saved engine has {n} particles of other radii than this "
                              f"one ({self.n}); build the engine from the same scene")
+        self._load_state(state)
+
+    def _load_state(self, state: dict) -> None:
+        """set_state without the check (an MPI subdomain's rows differ from the constructor's)."""
+        n = self.n = int(state["n"])
         for name in self.STATE_ARRAYS:
             arr = state[name]
             setattr(self, name, None if arr is None else np.array(arr))
@@ -381,7 +394,13 @@ class DEM:
         return counts
 
     def contacts(self) -> Contacts:
-        """Every touching pair once, with its normal force (spring plus dashpot) and overlap."""
+        """Every touching pair once, with its normal force (spring plus dashpot) and overlap.
+
+        The periodic images are refreshed first: within a step the ghost rows hold the half-step
+        velocities, and a pair with a ghost would otherwise report its dashpot with those (the next step
+        overwrites the ghost rows anyway). An MPI subdomain refreshes its local images only (this call is
+        not collective); :meth:`refresh_ghosts` (collective there) also brings the neighbours' rows."""
+        self._refresh_images()
         start, nbr = self._touch_list()
         i, j, fn, ov = ck.contact_list(self.n, self._x, self._v, self._radius, self._inv_mass, self._frozen,
                                        self._ids, self._src, start, nbr, self.contact.kn, self.contact.zeta)

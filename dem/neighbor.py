@@ -49,28 +49,27 @@ def make_ghosts(x, n, lo, hi, periodic, rc, src, shift):
             if x[i, a] < lo[a] + rc:
                 if g >= cap:
                     return -1
-                r = n + g
-                s = i if i < n else src[i - n]
-                for b in range(3):
-                    x[r, b] = x[i, b]
-                    shift[g, b] = 0.0 if i < n else shift[i - n, b]
-                x[r, a] += length
-                shift[g, a] += length
-                src[g] = s
+                _add_image(x, n, g, i, a, length, src, shift)
                 g += 1
             if x[i, a] >= hi[a] - rc:
                 if g >= cap:
                     return -1
-                r = n + g
-                s = i if i < n else src[i - n]
-                for b in range(3):
-                    x[r, b] = x[i, b]
-                    shift[g, b] = 0.0 if i < n else shift[i - n, b]
-                x[r, a] -= length
-                shift[g, a] -= length
-                src[g] = s
+                _add_image(x, n, g, i, a, -length, src, shift)
                 g += 1
     return g
+
+
+@numba.njit(inline="always", **NB)
+def _add_image(x, n, g, i, a, offset, src, shift):
+    """Ghost row n + g: row i (owned, or an earlier ghost) shifted by offset along axis a."""
+    r = n + g
+    s = i if i < n else src[i - n]
+    for b in range(3):
+        x[r, b] = x[i, b]
+        shift[g, b] = 0.0 if i < n else shift[i - n, b]
+    x[r, a] += offset
+    shift[g, a] += offset
+    src[g] = s
 
 
 @numba.njit(**NB)

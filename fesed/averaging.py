@@ -2,9 +2,9 @@ r"""Diffusion-based averaging of particle data into Eulerian fields (eq. 10-11; 
 
 Per coupling step, for each particle quantity w_p (volume V_p, volume flux V_p U_p, fluid force f_p):
 
-1. **deposit** (Numba, O(N)): b_i = sum_p w_p phi_i(x_p), the P1/Q1 basis functions at the particle centre
-   (``deposit="basis"``), or eq. (10)'s cell average spread over the cell's DOFs by int_c phi_i / |c|
-   (``deposit="cell"``). Both are partitions of unity: sum_i b_i = sum_p w_p.
+1. **deposit** (Numba, O(N), the kernels in ``fesed.deposit``): b_i = sum_p w_p phi_i(x_p), the P1/Q1
+   basis functions at the particle centre (``deposit="basis"``), or eq. (10)'s cell average spread over the
+   cell's DOFs by int_c phi_i / |c| (``deposit="cell"``). Both are partitions of unity: sum_i b_i = sum_p w_p.
 2. **density**: phi = b / (m A_t) with m_i = int phi_i dx the lumped mass (``mass="lumped"``), or
    M phi = b / A_t (``mass="consistent"``). A_t is the measure of the directions the mesh does not resolve:
    the horizontal area of the 1DV column [m^2], the spanwise depth of a 2D mesh [m], 1 in 3D. So
@@ -56,17 +56,15 @@ from dataclasses import dataclass
 from mpi4py import MPI
 from petsc4py import PETSc
 
-import numba
 import numpy as np
 import ufl
 from dolfinx import fem
-from dolfinx.la import ScatterMode
 
+from fesed import dolfinx_compat as compat
+from fesed.deposit import cell_basis_weights, deposit_basis, deposit_cell, expand, fold
 from fesed.forms.averaging import BACKWARD_EULER, BDF2, lumped_mass, mass, stiffness
 from fesed.locate import Location
-from fesed.mesh_data import SpaceData, q1_gradients
-
-NB = dict(cache=True, nogil=True)
+from fesed.mesh_data import SpaceData
 SCHEMES = {"bdf2": BDF2, "backward-euler": BACKWARD_EULER}
 PREFIX = "fesed_averaging_"
 DEFAULT_OPTIONS = {"ksp_type": "cg", "pc_type": "jacobi", "ksp_rtol": 1e-8, "ksp_atol": 1e-300,
@@ -145,43 +143,16 @@ def constraint_for_domain(V, domain):
     return periodic_constraint(V, domain, [])
 
 
-# ==================================================================================================
-# dolfinx_mpc 0.5 version-sensitive calls of this module
-# ==================================================================================================
-def _empty_constraint(V):
-    import dolfinx_mpc
-
-    mpc = dolfinx_mpc.MultiPointConstraint(V)
-    mpc.finalize()
-    return mpc
-
-
-def _constraint_arrays(mpc):
-    """(slaves, offsets, masters, coefficients), local indices; offsets over all local dofs."""
-    adj = mpc.masters
-    coeffs, _ = mpc.coefficients()
-    i32 = np.int32
-    return (np.ascontiguousarray(mpc.slaves, dtype=i32), np.ascontiguousarray(adj.offsets, dtype=i32),
-            np.ascontiguousarray(adj.array, dtype=i32), np.ascontiguousarray(coeffs, dtype=np.float64))
-
-
 def _assemble_matrix(a, mpc) -> PETSc.Mat:
     """P^T A P with 1 on the diagonal of slave rows."""
-    import dolfinx_mpc
-
-    A = dolfinx_mpc.assemble_matrix(fem.form(a), mpc, bcs=[], diagval=1.0)
+    A = compat.mpc_assemble_matrix(None, fem.form(a), mpc, [], diagval=1.0)
     A.assemble()
     return A
 
 
 def _assemble_vector(L, mpc) -> PETSc.Vec:
     """P^T b, ghost contributions summed (0 at slaves)."""
-    import dolfinx_mpc
-
-    b = dolfinx_mpc.assemble_vector(fem.form(L), mpc)
-    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-    return b
-# ==================================================================================================
+    return compat.mpc_assemble_vector(None, fem.form(L), mpc)
 
 
 class Averager:
@@ -222,19 +193,19 @@ class Averager:
         self.transverse = 1.0 if transverse_measure is None else float(transverse_measure)
         self.vector_axes = tuple({3: (0, 1, 2), 2: (0, 1), 1: (0,)}[gdim] if vector_axes is None
                                  else vector_axes)
-        self.V_vector = V_vector if V_vector is not None else fem.VectorFunctionSpace(
-            V.mesh, (V.ufl_element().family(), 1), dim=len(self.vector_axes))
+        self.V_vector = V_vector if V_vector is not None else compat.vector_space(
+            V.mesh, compat.element_family_degree(V)[0], 1, len(self.vector_axes))
         if not (self.V_vector.dofmap.index_map_bs == len(self.vector_axes) and np.array_equal(
-                np.asarray(self.V_vector.dofmap.list.array), np.asarray(V.dofmap.list.array))):
+                compat.cell_dofs(self.V_vector), compat.cell_dofs(V))):
             raise ValueError("V_vector must be V's element with one component per vector axis")
-        self.mpc = constraint if constraint is not None else _empty_constraint(V)
-        self._slaves, self._offsets, self._masters, self._coeffs = _constraint_arrays(self.mpc)
+        self.mpc = constraint if constraint is not None else compat.empty_constraint(V)
+        self._slaves, self._offsets, self._masters, self._coeffs = compat.constraint_arrays(self.mpc)
         # work arrays in the constraint's layout: V's local dofs, then the off-rank masters as extra ghosts
         self._work = fem.Function(self.mpc.function_space)
         imap = self.mpc.function_space.dofmap.index_map
         self.n_owned, self.n_local = imap.size_local, imap.size_local + imap.num_ghosts
-        self.n_owned_cells = V.mesh.topology.index_map(V.mesh.topology.dim).size_local
-        self._cell_w = (_cell_basis_weights(locator.mesh_data, sd) if params.deposit == "cell"
+        self.n_owned_cells = compat.num_owned_cells(V.mesh)
+        self._cell_w = (cell_basis_weights(locator.mesh_data, sd) if params.deposit == "cell"
                         else np.zeros((1, 1)))
         self.options = {**DEFAULT_OPTIONS, **(petsc_options or {})}
         self.timings = {"deposit": 0.0, "smooth": 0.0}
@@ -316,16 +287,16 @@ class Averager:
         b = np.zeros((self.n_local, w.shape[1]))
         sd = self.space
         if self.params.deposit == "basis":
-            _deposit_basis(cells, np.ascontiguousarray(loc.X), w, self.n_owned_cells, sd.tensor, sd.F, sd.P1d,
-                           sd.E, sd.C, sd.dofs, b)
+            deposit_basis(cells, np.ascontiguousarray(loc.X), w, self.n_owned_cells, sd.tensor, sd.F, sd.P1d,
+                          sd.E, sd.C, sd.dofs, b)
         else:
-            _deposit_cell(cells, w, self.n_owned_cells, self._cell_w, sd.dofs, b)
+            deposit_cell(cells, w, self.n_owned_cells, self._cell_w, sd.dofs, b)
         inside = (cells >= 0) & (cells < self.n_owned_cells)
         totals = self.comm.allreduce(np.ascontiguousarray(w[inside].T).sum(axis=1), op=MPI.SUM)  # pairwise
         if self.particle_comm is not None:  # replicated mesh: every rank adds the other ranks' particles
             self.particle_comm.Allreduce(MPI.IN_PLACE, b, op=MPI.SUM)
             totals = self.particle_comm.allreduce(totals, op=MPI.SUM)
-        _fold(b, self._slaves, self._offsets, self._masters, self._coeffs)
+        fold(b, self._slaves, self._offsets, self._masters, self._coeffs)
         b = self._sum_ghosts(b)
         self.timings["deposit"] += time.perf_counter() - t0
         return b, totals
@@ -484,7 +455,7 @@ class Averager:
         w = self._work.x
         for k in range(b.shape[1]):
             w.array[:] = b[:, k]
-            w.scatter_reverse(ScatterMode.add)
+            compat.scatter_reverse_add(self._work)
             out[:, k] = w.array[: self.n_owned]
         return out
 
@@ -497,7 +468,7 @@ class Averager:
         for k in range(bs):
             w.array[: self.n_owned] = phi[:, k]
             w.scatter_forward()
-            _expand(w.array[:, None], self._slaves, self._offsets, self._masters, self._coeffs)
+            expand(w.array[:, None], self._slaves, self._offsets, self._masters, self._coeffs)
             dst[:, k] = w.array[: self.n_owned]
         f.x.scatter_forward()
 
@@ -524,9 +495,9 @@ def transfer(src: fem.Function, out=None):
     if out is None:
         return src
     Vs, Vo = src.function_space, out.function_space
-    es, eo = Vs.ufl_element(), Vo.ufl_element()
-    if (out.x.array.shape == src.x.array.shape and (es.family(), es.degree()) == (eo.family(), eo.degree())
-            and np.array_equal(np.asarray(Vs.dofmap.list.array), np.asarray(Vo.dofmap.list.array))):
+    if (out.x.array.shape == src.x.array.shape
+            and compat.element_family_degree(Vs) == compat.element_family_degree(Vo)
+            and np.array_equal(compat.cell_dofs(Vs), compat.cell_dofs(Vo))):
         out.x.array[:] = src.x.array
     else:
         out.interpolate(src)
@@ -536,106 +507,3 @@ def transfer(src: fem.Function, out=None):
 def _volumes(radius, n: int) -> np.ndarray:
     r = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,))
     return (4.0 / 3.0 * np.pi) * r**3
-
-
-def _cell_basis_weights(md, sd: SpaceData) -> np.ndarray:
-    """(num_cells, nbasis) int_c phi_i dx / |c|: 1/nv on affine cells, a 3-point Gauss rule on the others."""
-    w = np.full((md.num_cells, sd.nbasis), 1.0 / sd.nbasis)
-    bad = np.flatnonzero(md.affine == 0)
-    if len(bad):
-        g, gw = np.polynomial.legendre.leggauss(3)
-        g, gw = 0.5 * (g + 1.0), 0.5 * gw
-        pts = np.stack([c.ravel() for c in np.meshgrid(*([g] * md.tdim), indexing="ij")], axis=1)
-        wts = np.prod(np.meshgrid(*([gw] * md.tdim), indexing="ij"), axis=0).ravel()
-        tab = sd.tabulate(pts)[0]                  # (npts, nbasis), the space's DOF order
-        acc = np.zeros((len(bad), sd.nbasis))
-        for q, X in enumerate(pts):
-            J = np.einsum("cvd,va->cda", md.cell_x[bad], q1_gradients(md.ref_vertices, X))
-            acc += wts[q] * np.abs(np.linalg.det(J))[:, None] * tab[q][None, :]
-        w[bad] = acc / acc.sum(axis=1, keepdims=True)
-    return np.ascontiguousarray(w)
-
-
-# ---- Numba kernels (serial loops: scattered adds; ~10 ns per particle and component) ----------------
-@numba.njit(**NB)
-def _basis_at(X, tensor, F, P1d, E, C, L, phi):
-    """phi[i] = phi_i(X), the SpaceData basis (tensor: products of 1D polynomials; else monomials)."""
-    tdim = X.shape[0]
-    if tensor:
-        nd1 = P1d.shape[1]
-        for a in range(tdim):
-            for j in range(P1d.shape[0]):
-                v = P1d[j, nd1 - 1]
-                for m in range(nd1 - 2, -1, -1):
-                    v = v * X[a] + P1d[j, m]
-                L[a, j] = v
-        for i in range(phi.shape[0]):
-            f = 1.0
-            for a in range(tdim):
-                f *= L[a, F[i, a]]
-            phi[i] = f
-    else:
-        for i in range(phi.shape[0]):
-            s = 0.0
-            for m in range(E.shape[0]):
-                mono = 1.0
-                for a in range(tdim):
-                    for _ in range(E[m, a]):
-                        mono *= X[a]
-                s += C[i, m] * mono
-            phi[i] = s
-
-
-@numba.njit(**NB)
-def _deposit_basis(cells, X, w, n_owned_cells, tensor, F, P1d, E, C, dofs, b):
-    """b[dofs[c, i], k] += w[p, k] phi_i(X_p) for the particles in owned cells (phi renormalised to sum 1
-    to round-off)."""
-    nb = dofs.shape[1]
-    phi = np.empty(nb)
-    L = np.empty((X.shape[1], P1d.shape[0]))
-    for p in range(cells.shape[0]):
-        c = cells[p]
-        if c < 0 or c >= n_owned_cells:
-            continue
-        _basis_at(X[p], tensor, F, P1d, E, C, L, phi)
-        s = 0.0
-        for i in range(nb):
-            s += phi[i]
-        for i in range(nb):
-            d = dofs[c, i]
-            for k in range(w.shape[1]):
-                b[d, k] += w[p, k] * (phi[i] / s)
-
-
-@numba.njit(**NB)
-def _deposit_cell(cells, w, n_owned_cells, cw, dofs, b):
-    """b[dofs[c, i], k] += w[p, k] cw[c, i]: eq. (10)'s cell average spread by int_c phi_i / |c|."""
-    for p in range(cells.shape[0]):
-        c = cells[p]
-        if c < 0 or c >= n_owned_cells:
-            continue
-        for i in range(dofs.shape[1]):
-            for k in range(w.shape[1]):
-                b[dofs[c, i], k] += w[p, k] * cw[c, i]
-
-
-@numba.njit(**NB)
-def _fold(b, slaves, offsets, masters, coeffs):
-    """b <- P^T b: slave rows added to their masters (times the coefficients), then zeroed."""
-    for s in slaves:
-        for j in range(offsets[s], offsets[s + 1]):
-            for k in range(b.shape[1]):
-                b[masters[j], k] += coeffs[j] * b[s, k]
-        for k in range(b.shape[1]):
-            b[s, k] = 0.0
-
-
-@numba.njit(**NB)
-def _expand(u, slaves, offsets, masters, coeffs):
-    """u <- P u: slave rows from their masters."""
-    for s in slaves:
-        for k in range(u.shape[1]):
-            v = 0.0
-            for j in range(offsets[s], offsets[s + 1]):
-                v += coeffs[j] * u[masters[j], k]
-            u[s, k] = v

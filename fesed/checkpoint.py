@@ -15,6 +15,12 @@ On disk, in the run's folder::
     checkpoints/ckpt-000007/meta.json    time, step, scene, the state's tree (JSON: floats exact)
     checkpoints/ckpt-000007/state.npz    the state's arrays (uncompressed)
 
+MPI (``mpirun -n P``): rank 0 writes the one checkpoint; what is per rank (the slab-decomposed DEM's
+rows, lists and histories, the coupling's per-grain forces) is gathered into it as a list by rank
+(``DistributedDEM.get_state``), what is replicated (the 1DV column, the run's records) is rank 0's.
+``meta.json`` records ``mpi_ranks``; the run restarts on that many ranks, each taking its own part, and
+goes on bit for bit as the uninterrupted run on that many ranks (tests/mpi); another rank count is refused.
+
 Writing is atomic: the files go to ``ckpt-000008.partial``, are flushed to disk, then the folder is
 renamed to ``ckpt-000008``, and only then is ``ckpt-000007`` removed; a crash at any moment leaves the
 last complete checkpoint (a ``.partial`` folder is never read and is cleared by the next write).
@@ -214,11 +220,18 @@ def folder_bytes(path: Path) -> int:
 
 
 # --------------------------------------------------------------------------------------- during a run
+_WORLD = object()  # Checkpointer's default communicator: fesed.parallel.world()
+
+
 class Checkpointer:
     """Writes a run's checkpoints every ``every_steps`` steps (of ``dt`` [s]: the DEM step, or the fluid step
     of fluid and coupled runs) and records their count, size and write time for the summary."""
 
-    def __init__(self, run_dir: Path, every: float, dt: float, kind: str, scene, restart: Restart | None):
+    def __init__(self, run_dir: Path, every: float, dt: float, kind: str, scene, restart: Restart | None,
+                 comm=_WORLD):
+        from fesed import parallel
+
+        self.comm = parallel.world() if comm is _WORLD else comm  # rank 0 writes (module docstring)
         self.run_dir, self.every, self.dt = Path(run_dir), float(every), dt
         self.kind, self.scene = kind, scene
         self.every_steps = max(1, round(self.every / dt))
@@ -238,15 +251,24 @@ class Checkpointer:
         return step % self.every_steps == 0 and step != self.last_step
 
     def write(self, state: dict, step: int, t: float, wall_time: float) -> Path:
+        """Write ``state`` as the next checkpoint; under MPI on every rank, with rank 0's ``state`` (the
+        callers gather what is per rank into it) written by rank 0 (collective)."""
+        from fesed import parallel
+
         t0 = time.perf_counter()
+        ranks = 1 if self.comm is None else self.comm.Get_size()
         meta = {"kind": self.kind, "scene_name": self.scene.name, "time": float(t), "step": int(step),
                 "dt": self.dt, "checkpoint_every": self.every, "wall_time_s": wall_time,
-                "restarts": self.restarts, "scene": self.scene.to_dict()}
-        path = write_checkpoint(self.run_dir, state, meta, replaces=self._previous)
+                "restarts": self.restarts, "mpi_ranks": ranks, "scene": self.scene.to_dict()}
+
+        def write():
+            p = write_checkpoint(self.run_dir, state, meta, replaces=self._previous)
+            return p, folder_bytes(p)
+
+        path, self.bytes = parallel.on_root(self.comm, write)
         self._previous = path
         self.seconds += time.perf_counter() - t0
         self.count, self.last, self.last_step = self.count + 1, path, step
-        self.bytes = folder_bytes(path)
         self.last_time = float(t)
         return path
 
@@ -323,11 +345,19 @@ def _text(v: Any) -> str:
 _ABSENT = object()
 
 
-def check_restart(restart: Restart, scene) -> list[str]:
+def check_restart(restart: Restart, scene, ranks: int = 1) -> list[str]:
     """Problems of continuing ``restart`` with the scene ``scene`` (its scene.toml with the --set
-    overrides): a key that changes the physics, an end time before the checkpoint, a time step the
-    checkpoint's time is not a multiple of; one message per problem, naming key, value and what is allowed."""
+    overrides) on ``ranks`` MPI ranks: a key that changes the physics, an end time before the checkpoint, a
+    time step the checkpoint's time is not a multiple of, another rank count than the checkpoint's (a DEM
+    or coupled run's per-rank state restarts on as many ranks); one message per problem, naming key, value
+    and what is allowed."""
     meta, errs = restart.meta, []
+    saved = int(meta.get("mpi_ranks", 1))
+    if saved != ranks and scene.kind in ("dem", "coupled"):
+        how = (f"mpirun -n {saved} fesed run --restart {restart.run_dir}" if saved > 1
+               else f"fesed run --restart {restart.run_dir} (without mpirun)")
+        errs.append(f"the checkpoint {restart.path} was written by {saved} MPI rank(s), this run has "
+                    f"{ranks}: its particles are split into {saved} slab(s); restart it with {how}")
     old, new = _flat(meta["scene"]), _flat(scene.to_dict())
     allowed = RESTART_KEYS + STEP_KEYS
     for key in sorted(set(old) | set(new)):

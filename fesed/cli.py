@@ -37,7 +37,7 @@ from fesed import parallel
 from fesed.summary import format_check, format_summary
 
 EXIT_OK, EXIT_INVALID, EXIT_BLOW_UP, EXIT_INTERRUPTED = 0, 2, 3, 130
-DEFAULT_SCENE = "bed-settle"
+DEFAULT_SCENE = "sheetflow-mini"  # also the default of ./run
 
 
 def _non_empty(path: Path) -> bool:
@@ -139,7 +139,8 @@ def _prepare_restart(args: argparse.Namespace):
     if text is None:  # go on at the checkpointed run's interval
         text = repr(restart.meta["checkpoint_every"])
     every = checkpoint_interval(text, scene)
-    errs = check_restart(restart, scene)
+    comm = parallel.world()
+    errs = check_restart(restart, scene, ranks=1 if comm is None else comm.Get_size())
     if errs:
         raise SceneError(errs, f"--restart {run_dir}")
     _check_writable(run_dir)
@@ -162,14 +163,19 @@ def cmd_run(args: argparse.Namespace) -> int:
         return _error(e)
     args.ck = {"checkpoint_every": every, "restart": restart}
     print("fesed: " + format_active_terms(active_terms(scene)), flush=True)
+    comm = parallel.world()
+    if comm is not None and scene.kind == "coupled" and scene.fluid.mode != "column":
+        # (DEM-only scenes: slab-decomposed DEM; fluid-only scenes: DOLFINx's mesh; coupled 1DV column: the
+        # column on every rank, the DEM in slabs)
+        return _error(f"scene {scene.name!r} (coupled, fluid.mode = {scene.fluid.mode!r}): the coupled "
+                      f"channel does not run on several MPI ranks yet (its DOLFINx-distributed mesh with the "
+                      f"slab-decomposed DEM); run it without mpirun (coupled 1DV column scenes, DEM-only and "
+                      f"fluid-only scenes run under mpirun)")
     if restart is not None:
-        kept = preserve_previous_outputs(out_dir, len(restart.meta.get("restarts", [])) + 1)
+        kept = parallel.on_root(comm, preserve_previous_outputs, out_dir,
+                                len(restart.meta.get("restarts", [])) + 1)
         print(f"fesed: restarting {scene.name} from {restart.path} (t = {restart.meta['time']:.6g} s, step "
               f"{restart.meta['step']})" + (f"; previous {', '.join(kept)} kept" if kept else ""), flush=True)
-    if parallel.world() is not None and scene.kind == "coupled":
-        # (DEM-only scenes: slab-decomposed DEM; fluid-only scenes: DOLFINx's mesh, unchanged)
-        return _error(f"scene {scene.name!r} (coupled): the coupled runner does not run on several MPI ranks "
-                      f"yet (DEM-only scenes do); run it without mpirun")
     if scene.kind == "fluid":
         return _run_fluid(scene, out_dir, args)
     if scene.kind == "coupled":

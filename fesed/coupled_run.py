@@ -27,6 +27,15 @@ included); with the wave forcing and ``[sheetflow]`` the ``SheetFlowRecorder`` o
 velocity, column top velocity and eq. 12) and the recorder's ``transport``, ``sheetflow`` and ``plots``;
 the fluidized-bed measurement and ``bed.png`` are left out. ``run.t_end`` is an absolute time (a column
 with ``t0`` > 0 runs from t0 to t_end).
+
+MPI (``mpirun -n P fesed run SCENE``, the 1DV column; the channel is refused by the CLI): the DEM in slabs
+(``fesed.dem.decomposition``), the column on every rank (``fesed.coupling``), so everything computed from
+the fluid is the same on every rank; rank 0 creates the folder and writes scene.toml, snapshots (grains
+gathered and sorted by id: one series), plots, summary.json (with the ``mpi`` block of DEM-only runs) and
+checkpoints (fesed.checkpoint). Per-grain records are global: grain 0's settling speed from the rank
+that owns it (by id), the bed top a max, the counts ``n_global``, the buoyant weight, mean vertical and
+largest speed sums / maxima over the ranks (round-off apart from serial: the ranks' partial sums are
+added). Every rank runs the same loop and calls the same collectives; the progress bar is rank 0's.
 """
 
 from __future__ import annotations
@@ -39,10 +48,10 @@ from pathlib import Path
 
 import numpy as np
 
-from fesed import __version__, stability
+from fesed import __version__, parallel, stability
 from fesed.active_terms import active_terms
 from fesed.checkpoint import Checkpointer, Restart, instability_advice, random_state, set_random_state
-from fesed.dem_scene import (_timed, blow_up_report, build_dem, find_blow_up, prepare_out_dir,
+from fesed.dem_scene import (_timed, blow_up_report, build_dem, find_blow_up, mpi_summary, prepare_out_dir,
                              write_snapshot)
 from fesed.progress import Progress
 from fesed.run_control import execute
@@ -148,14 +157,17 @@ class CoupledRun:
         self.timers = dict.fromkeys(["setup", "output", "checks", "measure"], 0.0)
         self.status, self.blow_up, self.error, self.step = "ok", None, None, 0
         self.sheetflow = None  # fesed.sheetflow_run.SheetFlowRun of a scene with [particles.bed]
+        # several MPI ranks (mpirun): the slab-decomposed DEM, the column on every rank, files from rank 0
+        self.comm = parallel.world()
         with _timed(self.timers, "setup"):
-            prepare_out_dir(out_dir, scene)
+            parallel.on_root(self.comm, prepare_out_dir, out_dir, scene)
             if is_sheetflow(scene):
                 with _timed(self.timers, "bed"):
-                    self.sheetflow = SheetFlowRun(scene, out_dir)
-            self.sim = build_simulation(scene, self.sheetflow.particles() if self.sheetflow else None)
+                    self.sheetflow = SheetFlowRun(scene, out_dir, comm=self.comm)
+            self.sim = build_simulation(scene, self.sheetflow.particles() if self.sheetflow else None,
+                                        comm=self.comm)
             if self.sheetflow:
-                self.sheetflow.attach(self.sim)
+                self.sheetflow.attach(self.sim, restoring=restart is not None)
             fluid = self.sim.fluid
             import ufl
             from dolfinx import fem
@@ -170,10 +182,10 @@ class CoupledRun:
         self.samples = {"t": [], "dp": [], "eps_core": [], "bed_top": []}
         self.history = {"t": [], "w": [], "dp": []}  # every chunk: grain 0's settling speed, pressure drop
         self.plot, self.plot_warnings = None, []
-        enabled = progress and scene.run.progress
+        enabled = progress and scene.run.progress and parallel.is_root(self.comm)
         self.bar = Progress(self.nsteps * self.dt_f, label=scene.name, enabled=enabled)
-        self.ckpt = (Checkpointer(out_dir, checkpoint_every, self.dt_f, "coupled", scene, restart)
-                     if checkpoint_every else None)
+        self.ckpt = (Checkpointer(out_dir, checkpoint_every, self.dt_f, "coupled", scene, restart,
+                                  comm=self.comm) if checkpoint_every else None)
         self.defer_interrupt, self.stop_requested, self._consistent = self.ckpt is not None, False, True
         self.resumed, self._chunk_start, self._t0 = restart is not None, 0, self.sim.t
         self._wall_before = restart.meta.get("wall_time_s", 0.0) if restart else 0.0
@@ -182,7 +194,8 @@ class CoupledRun:
 
     # ---- checkpoints -----------------------------------------------------------------------------------
     def checkpoint_state(self) -> dict:
-        """The simulation's state (DEM, fluid, coupling) and the run's records (fesed.checkpoint)."""
+        """The simulation's state (DEM, fluid, coupling) and the run's records (fesed.checkpoint); under MPI
+        collective, complete on rank 0 (the per-rank DEM and grain states gathered there)."""
         return {"sim": self.sim.get_state(), "step": self.step, "chunk_start": self._chunk_start,
                 "timers": dict(self.timers),
                 "profiles": self.profiles, "samples": self.samples, "history": self.history,
@@ -251,7 +264,8 @@ class CoupledRun:
             if self.ckpt is not None and self.ckpt.due(self.step):
                 self._checkpoint()
             self.bar.update(sim.t)
-            if self.stop_requested:
+            # (under MPI a Ctrl-C may reach some ranks only: all stop at this chunk or none)
+            if self.defer_interrupt and parallel.any_rank(self.comm, self.stop_requested):
                 raise KeyboardInterrupt
 
     def _output(self) -> None:
@@ -274,7 +288,11 @@ class CoupledRun:
     def _record_history(self) -> None:
         sim = self.sim
         self.history["t"].append(float(sim.t))
-        self.history["w"].append(-float(np.asarray(sim.dem.v)[0, 1]) if sim.dem.n else math.nan)
+        if self.comm is None:
+            self.history["w"].append(-float(np.asarray(sim.dem.v)[0, 1]) if sim.dem.n else math.nan)
+        else:  # grain 0 (by id) from the rank that owns it
+            g0 = parallel.particle_values(sim.dem, 0, {"v": sim.dem.v})
+            self.history["w"].append(-float(g0["v"][1]) if g0 is not None else math.nan)
         self.history["dp"].append(-float(self._assemble(self._dp_form)) if self._dp_form else math.nan)
         if self.sheetflow:
             self.sheetflow.record()
@@ -282,9 +300,11 @@ class CoupledRun:
     def _sample(self) -> None:
         sim = self.sim
         self._record_history()
-        if sim.fields is None or sim.t <= 0.5 * self.scene.run.t_end or sim.dem.n < 2 or not self._dp_form:
+        if (sim.fields is None or sim.t <= 0.5 * self.scene.run.t_end or parallel.n_global(sim.dem) < 2
+                or not self._dp_form):
             return
-        top = float(np.max(sim.dem.x[:, 1]))
+        ys = np.asarray(sim.dem.x)[:, 1]
+        top = float(parallel.reduce(self.comm, float(np.max(ys)) if ys.size else -math.inf, "max"))
         y, eps_f = _profile(sim.fields.eps_f)
         core = (y > 0.25 * top) & (y < 0.75 * top)
         self.samples["t"].append(float(sim.t))
@@ -304,26 +324,35 @@ class CoupledRun:
         from fesed.closures import settling_velocity
 
         sim, scene, out = self.sim, self.scene, {}
-        dem = sim.dem
+        dem, comm = sim.dem, self.comm
         rho_f, mu_f = sim.fluid.rho, sim.fluid.mu
         g = float(np.linalg.norm(scene.body.gravity))
         d = 2.0 * np.asarray(dem.radius)
         rho_s = np.asarray(sim.rho_s)
-        if dem.n == 1 and scene.coupling.drag != "none" and g > 0 and rho_s[0] > rho_f:
+        n = parallel.n_global(dem)
+        if n == 1 and comm is not None:  # the one grain, on every rank (collective)
+            one = parallel.gather_particles(dem, {"d": d, "rho_s": rho_s, "v": dem.v, "x": dem.x},
+                                            root_only=False)
+            d, rho_s, v, x = one["d"], one["rho_s"], one["v"], one["x"]
+        else:
+            v, x = np.asarray(dem.v), np.asarray(dem.x)
+        if n == 1 and scene.coupling.drag != "none" and g > 0 and rho_s[0] > rho_f:
             w_law = settling_velocity(scene.coupling.drag, float(d[0]), float(rho_s[0]), rho_f=rho_f,
                                       mu_f=mu_f, g=g)
-            w = -float(np.asarray(dem.v)[0, 1])
+            w = -float(v[0, 1])
             out["settling"] = {
                 "diameter_m": float(d[0]),
                 "terminal_velocity_m_s": w,
                 "drag_law": scene.coupling.drag,
                 "drag_law_terminal_velocity_m_s": w_law,
                 "rel_error": w / w_law - 1.0,
-                "height_m": float(np.asarray(dem.x)[0, 1]),
+                "height_m": float(x[0, 1]),
             }
-        elif dem.n > 1 and self.samples["t"] and not self.sheetflow:  # a fluidized bed's, not a sheet flow's
-            weight = float(np.sum((rho_s - rho_f) * np.pi / 6.0 * d**3)) * g / sim.fluid.area
+        elif n > 1 and self.samples["t"] and not self.sheetflow:  # a fluidized bed's, not a sheet flow's
+            weight = self._buoyant_weight()
             dp = float(np.mean(self.samples["dp"]))
+            speed = np.linalg.norm(v, axis=1)
+            vy_sum, vmax = parallel.reduce(comm, float(np.sum(v[:, 1]))), float(np.max(speed, initial=0.0))
             out["bed"] = {
                 "samples": len(self.samples["t"]),
                 "from_t_s": self.samples["t"][0],
@@ -332,8 +361,9 @@ class CoupledRun:
                 "buoyant_weight_per_area_Pa": weight,
                 "pressure_drop_over_weight": dp / weight if weight else math.nan,
                 "mean_bed_top_m": float(np.mean(self.samples["bed_top"])),
-                "mean_vy_m_s": float(np.mean(np.asarray(dem.v)[:, 1])),
-                "max_speed_m_s": float(np.max(np.linalg.norm(np.asarray(dem.v), axis=1))),
+                "mean_vy_m_s": (float(np.mean(v[:, 1])) if comm is None else vy_sum / n),
+                "max_speed_m_s": (float(np.max(speed)) if comm is None
+                                  else float(parallel.reduce(comm, vmax, "max"))),
                 "inflow_m_s": scene.coupling.inflow,
             }
         return out
@@ -348,7 +378,11 @@ class CoupledRun:
             measurements = self.measurements() if self.status not in ("blow-up", "solver-failure") else {}
         if self.status not in ("blow-up", "solver-failure") and scene.output.plots:
             t0 = time.perf_counter()
-            self.plot = self._plot(measurements)
+            bed_plot = ("settling" not in measurements and parallel.n_global(sim.dem) > 1
+                        and self._dp_form is not None and not self.sheetflow)
+            weight = self._buoyant_weight() if bed_plot else None  # (collective)
+            self.plot, problems = parallel.on_root(self.comm, self._plot, measurements, weight)
+            self.plot_warnings += problems
             self.timers["plot"] = time.perf_counter() - t0
         timers = dict(self.timers)
         timers.update({f"coupling.{k}": v for k, v in sim.timings.items()})
@@ -362,7 +396,7 @@ class CoupledRun:
             "kind": "coupled",
             "out_dir": str(self.out_dir),
             "active": active_terms(scene),
-            "n_particles": int(sim.dem.n),
+            "n_particles": parallel.n_global(sim.dem),
             "coupling_steps": int(sim.steps),
             "coupling_steps_planned": self.nsteps,
             "dem_steps": int(sim.dem.nsteps),
@@ -412,14 +446,17 @@ class CoupledRun:
         if self.error:
             summary["error"] = self.error
             summary["restart"] = instability_advice(self.out_dir, scene, True, self.ckpt)
-        write_summary(self.out_dir / "summary.json", summary)
+        if self.comm is not None:
+            summary["mpi"] = mpi_summary(sim.dem)
+        parallel.on_root(self.comm, write_summary, self.out_dir / "summary.json", summary)
         return summary
 
 
     # ---- plots -----------------------------------------------------------------------------------------
-    def _plot(self, measurements: dict) -> str | None:
-        """settling.png (one grain) or bed.png (several); a plotting problem is a warning in the summary,
-        never a failed run."""
+    def _plot(self, measurements: dict, weight: float) -> tuple[str | None, list[str]]:
+        """(file name, warnings): settling.png (one grain) or bed.png (several; ``weight``: the buoyant
+        weight per area [Pa], None: no bed plot); a plotting problem is a warning in the summary, never a
+        failed run. Rank 0 only under MPI (of replicated records)."""
         from fesed import plots
 
         title = f"{self.scene.name}: coupled CFD-DEM, {self.sim.substeps} DEM sub-steps per fluid step"
@@ -432,22 +469,23 @@ class CoupledRun:
                 plots.plot_settling(h["t"], h["w"], path, w_terminal=s["drag_law_terminal_velocity_m_s"],
                                     t_ode=t_ode, w_ode=w_ode, law=s["drag_law"], diameter=s["diameter_m"],
                                     title=title)
-            elif self.sim.dem.n > 1 and self._dp_form and not self.sheetflow:  # sheet flow: its own plots
+            elif weight is not None:  # several grains, a column, no sheet flow (it has its own plots)
                 path = self.out_dir / BED_PLOT
-                plots.plot_bed(self.profiles, h, path, weight=self._buoyant_weight(), title=title)
+                plots.plot_bed(self.profiles, h, path, weight=weight, title=title)
             else:
-                return None
+                return None, []
         except Exception as e:  # noqa: BLE001 - a plot never fails a run
-            self.plot_warnings.append(f"plot not written: {type(e).__name__}: {e}")
-            return None
-        return path.name
+            return None, [f"plot not written: {type(e).__name__}: {e}"]
+        return path.name, []
 
     def _buoyant_weight(self) -> float:
-        """Buoyant weight of all grains per unit column area [Pa]."""
+        """Buoyant weight of all grains per unit column area [Pa] (over all ranks' grains: collective)."""
         sim = self.sim
         d = 2.0 * np.asarray(sim.dem.radius)
         g = float(np.linalg.norm(self.scene.body.gravity))
-        return float(np.sum((np.asarray(sim.rho_s) - sim.fluid.rho) * np.pi / 6.0 * d**3)) * g / sim.fluid.area
+        total = parallel.reduce(self.comm, float(np.sum((np.asarray(sim.rho_s) - sim.fluid.rho) * np.pi / 6.0
+                                                        * d**3)))
+        return float(total) * g / sim.fluid.area
 
     def _settling_ode(self, d: float):
         """(t, w) of m dw/dt = (rho_s - rho_f) V g - K(w) w from rest with the scene's drag law at eps_f = 1

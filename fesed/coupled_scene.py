@@ -120,3 +120,27 @@ def fluidized_bed(q: float, *, d: float = 0.27e-3, rho_s: float = 2650.0, layers
     avg = AveragingParams(bandwidth=3.0 * d if bandwidth is None else bandwidth)
     coupling = CouplingConfig(forces=FluidForceConfig(drag=drag, lift=False), averaging=avg, threads=1)
     return column_simulation(column, bed, coupling, q=q)
+
+
+def periodic_suspension(eps_s: float, *, d: float = 0.27e-3, rho_s: float = 2650.0,
+                        layers: tuple[int, int, int] = (4, 8, 4), drag: str = "syamlal-obrien",
+                        bandwidth: float | None = None, fluid_dt: float = 2e-4,
+                        seed: int = 3) -> CoupledSimulation:
+    """A uniform suspension at solid fraction eps_s settling in a fully periodic box (no walls, zero net
+    volume flux): grains on a jittered cubic lattice ``layers`` (x, y, z), spacing d (pi / (6 eps_s))^(1/3),
+    in a laminar 1DV column of two cells per layer; averaging bandwidth 6 d unless given. The mean slip
+    is then the hindered settling velocity of the drag law (tests/coupled/test_coupled_validation.py,
+    benchmarks/hindered_settling.py)."""
+    from fesed.averaging import AveragingParams
+
+    s = d * (np.pi / 6 / eps_s) ** (1.0 / 3.0)
+    nx, ny, nz = layers
+    x = lattice_positions(layers, spacing=s, origin=(0.5 * s, 0.5 * s, 0.5 * s), jitter=0.02 * (s - d),
+                          seed=seed)
+    H = ny * s
+    bed = BedConfig(x=x, lo=(0.0, 0.0, 0.0), hi=(nx * s, H, nz * s), radius=0.5 * d, density=rho_s,
+                    periodic=(True, True, True), walls=())
+    column = ColumnConfig(H=H, n_cells=2 * ny, grading=0.0, period=None, dpdx=0.0, dt=fluid_dt)
+    avg = AveragingParams(bandwidth=6.0 * d if bandwidth is None else bandwidth)
+    coupling = CouplingConfig(forces=FluidForceConfig(drag=drag, lift=False), averaging=avg, threads=1)
+    return column_simulation(column, bed, coupling, q=0.0)

@@ -63,7 +63,10 @@ are summed over the ranks (``Averager.particle_comm``), so every rank solves the
 per grain on its owner; the coupling's per-grain state of the last step (fluid forces, diameters, densities,
 added-mass history) travels with migrating grains (``DistributedDEM.carried``); sums over grains (momentum in
 transit, implicit drag on the grains, grains outside) are allreduced. Every rank calls :meth:`step`
-(collective). The 2D/3D channel (DOLFINx-distributed mesh) with a distributed DEM is not supported yet.
+(collective). A checkpoint (:meth:`CoupledSimulation.get_state`, collective) gathers each rank's per-grain
+state and the DEM's per-rank states to rank 0; :meth:`~CoupledSimulation.set_state` gives each rank its
+part back (same rank count: bit for bit). The 2D/3D channel (DOLFINx-distributed mesh) with a distributed
+DEM is not supported yet.
 """
 from __future__ import annotations
 
@@ -78,6 +81,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
+from fesed import dolfinx_compat as compat
 from fesed.averaging import Averager, AveragedFields, AveragingParams, constraint_for_domain, transfer
 from fesed.closures import FluidForceConfig, fluid_forces, total_force
 from fesed.interpolate import FieldEvaluator, gradient_to_particle_frame, vector_to_particle_frame
@@ -136,6 +140,20 @@ def _mpi():
     from mpi4py import MPI
 
     return MPI
+
+
+def _wrapped_positions(dem) -> np.ndarray:
+    """dem.x [m] with the periodic axes wrapped into the box. The DEM wraps only at neighbour-list rebuilds,
+    so between them a grain that crossed a periodic face sits outside the box; a locator that is not
+    periodic along that axis (the 1DV column along y) would miss it and drop it from the deposit."""
+    x, lo, hi = dem.x, dem.lo, dem.hi
+    axes = [a for a in range(3) if dem.periodic[a] and (np.any(x[:, a] < lo[a]) or np.any(x[:, a] >= hi[a]))]
+    if not axes:
+        return x
+    x = x.copy()
+    for a in axes:
+        x[:, a] = lo[a] + np.mod(x[:, a] - lo[a], hi[a] - lo[a])
+    return x
 
 
 def set_external_force(dem, f: np.ndarray) -> None:
@@ -202,7 +220,7 @@ class CoupledSimulation:
         if self.config.threads:
             numba.set_num_threads(self.config.threads)
         with self._timer("locate"):
-            loc = fluid.locator.locate(dem.x)
+            loc = fluid.locator.locate(_wrapped_positions(dem))
         implicit = bool(self.implicit_axes)
         if implicit:
             K, U_s = self._drag_coefficients(loc), dem.v.copy()
@@ -344,10 +362,18 @@ class CoupledSimulation:
     # ---- checkpoint ----------------------------------------------------------------------------------
     def get_state(self) -> dict:
         """The coupling's own state between steps (the last step's forces and drag coefficients, the added
-        mass's history, counters, timers) with the fluid's (``fluid.get_state()``) and the DEM's."""
+        mass's history, counters, timers) with the fluid's (``fluid.get_state()``) and the DEM's.
+
+        With a distributed DEM (collective): the per-grain part (forces, history, diameters, densities: in
+        each rank's row order) of every rank as the list "ranks" and the DEM's gathered state, on rank 0
+        (the fluid, counters and timers are rank 0's: the column is the same on every rank)."""
+        grains = {"forces": {k: v.copy() for k, v in self.forces.items()},
+                  "history": None if self._history is None else tuple(a.copy() for a in self._history)}
+        if self.comm is not None:
+            grains.update(diameter=self.diameter.copy(), rho_s=self.rho_s.copy())
+            grains = {"ranks": self.comm.gather(grains, root=0)}
         return {
-            "forces": {k: v.copy() for k, v in self.forces.items()},
-            "history": None if self._history is None else tuple(a.copy() for a in self._history),
+            **grains,
             "implicit_drag_exchange": self.implicit_drag_exchange.copy(),
             "counters": {"steps": self.steps, "n_capped_steps": self.n_capped_steps,
                          "n_outside": self.n_outside, "capped_volume": self.capped_volume},
@@ -362,8 +388,12 @@ class CoupledSimulation:
         until the next step averages again."""
         self.dem.set_state(state["dem"])
         self.fluid.set_state(state["fluid"])
-        self.forces = {k: np.array(v) for k, v in state["forces"].items()}
-        hist = state["history"]
+        grains = state
+        if self.comm is not None:  # this rank's part (the DEM has checked the rank count)
+            grains = state["ranks"][self.comm.Get_rank()]
+            self.diameter, self.rho_s = np.array(grains["diameter"]), np.array(grains["rho_s"])
+        self.forces = {k: np.array(v) for k, v in grains["forces"].items()}
+        hist = grains["history"]
         self._history = None if hist is None else tuple(np.array(a) for a in hist)
         self.implicit_drag_exchange = np.array(state["implicit_drag_exchange"])
         c = state["counters"]
@@ -425,6 +455,8 @@ class ColumnFluid:
     The solver's own physics is the x momentum (``u``); ``v_f`` [m/s] and the dynamic vertical pressure
     gradient ``dpdy`` [Pa/m] (hydrostatics excluded: buoyancy is a force of its own) are P1 Functions set
     after each step from the averaged fields, as the module docstring describes. Model A.
+    With ``ColumnConfig.grain_velocity = "filtered"`` the grains see the x velocity smoothed by the
+    coupling's own filter (its adjoint: the grains' implicit drag then balances the fluid's, see there).
     """
 
     pressure_model = "A"
@@ -446,6 +478,10 @@ class ColumnFluid:
         self._eval = {k: FieldEvaluator(f, md) for k, f in
                       (("u", solver.u), ("v", self.v_f), ("eps", solver.eps_f), ("dpdy", self.dpdy))}
         self._momentum_form = fem.form(solver.eps_f * solver.u * ufl.dx)
+        self._averager = None  # set by make_averager; filters u for grain_velocity = "filtered"
+        if getattr(cfg, "grain_velocity", "point") == "filtered":
+            self._u_filtered = fem.Function(Q, name="u_filtered")
+            self._eval["u_filtered"] = FieldEvaluator(self._u_filtered, md)
         self._fy, self._flux_y = np.zeros(len(self.v_f.x.array)), np.zeros(len(self.v_f.x.array))
 
     @property
@@ -454,8 +490,9 @@ class ColumnFluid:
 
     def make_averager(self, params: AveragingParams) -> Averager:
         """The Averager on the column's P1 space (horizontal average, then the vertical filter)."""
-        return Averager(self.solver.Q, self.locator, params, transverse_measure=self.area,
-                        vector_axes=(0, 1, 2))
+        self._averager = Averager(self.solver.Q, self.locator, params, transverse_measure=self.area,
+                                  vector_axes=(0, 1, 2))
+        return self._averager
 
     def set_particle_fields(self, f: AveragedFields) -> None:
         """eps_f and F_fp,x into the solver; flux and force y components kept for the vertical closure."""
@@ -504,11 +541,20 @@ class ColumnFluid:
             out["vorticity"] = om
         else:
             u = ev["u"].values(loc, fill=0.0)
-        U[:, 0] = u[:, 0]
+        U[:, 0] = u[:, 0] if "u_filtered" not in ev else self._filtered_u(loc)
         U[:, 1] = ev["v"].values(loc, fill=0.0)[:, 0]
         gp[:, 1] = ev["dpdy"].values(loc, fill=0.0)[:, 0]
         out["eps_f"] = np.ascontiguousarray(ev["eps"].values(loc, fill=1.0)[:, 0])
         return out
+
+    def _filtered_u(self, loc) -> np.ndarray:
+        """u (P1 interpolant) smoothed by the Averager's filter, at the grains (grain_velocity = "filtered")."""
+        f, avg = self._u_filtered, self._averager
+        f.interpolate(self.solver.u)
+        if avg is not None and avg.params.bandwidth > 0:
+            phi = f.x.array[: avg.n_owned, None].copy()
+            f.x.array[: avg.n_owned] = avg.smooth(phi)[:, 0]
+        return self._eval["u_filtered"].values(loc, fill=0.0)[:, 0]
 
     def get_state(self) -> dict:
         """The column solver's state and the vertical closure's fields (for a checkpoint)."""
@@ -568,7 +614,7 @@ class ChannelFluid:
 
     def make_averager(self, params: AveragingParams) -> Averager:
         """The Averager on P1 of the channel mesh, periodic as the fluid."""
-        V = fem.FunctionSpace(self.domain.mesh, ("Lagrange", 1))
+        V = compat.lagrange_space(self.domain.mesh, 1)
         mpc = constraint_for_domain(V, self.domain) if self.domain.periodic else None
         avg = Averager(V, self.locator, params, constraint=mpc, transverse_measure=self.depth,
                        vector_axes=self.axes)

@@ -370,8 +370,6 @@ class DemRun:
         self.step, self.status, self.blow_up, self.error = 0, "ok", None, None
         # several MPI ranks (mpirun): a slab-decomposed DEM, files from rank 0 (fesed.parallel)
         self.comm = parallel.world() if engine is None else None
-        if self.comm is not None and (checkpoint_every or restart is not None):
-            raise OutputDirError("checkpoints and restarts are not yet available with several MPI ranks")
         with _timed(self.timers, "setup"):
             parallel.on_root(self.comm, prepare_out_dir, out_dir, scene)
             self.dem = build_dem(scene, engine, comm=self.comm)
@@ -451,7 +449,8 @@ class DemRun:
             if self.ckpt is not None and self.ckpt.due(self.step):
                 self._checkpoint()
             self.bar.update(dem.time)
-            if self.stop_requested:
+            # (under MPI a Ctrl-C may reach some ranks only: all stop at this chunk or none)
+            if self.defer_interrupt and parallel.any_rank(self.comm, self.stop_requested):
                 raise KeyboardInterrupt
 
     def _snapshot(self) -> None:

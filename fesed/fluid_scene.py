@@ -44,7 +44,24 @@ def shared_data_dir() -> Path | None:
 
 
 # --------------------------------------------------------------------------------------------- backends
-class _ChannelRun:
+class _SolverRun:
+    """What the backends share: the time, step and timings of their ``solver``."""
+
+    solver: object
+
+    @property
+    def t(self) -> float:
+        return self.solver.t
+
+    def step(self) -> None:
+        self.solver.step()
+
+    @property
+    def timings(self) -> dict:
+        return dict(self.solver.timings)
+
+
+class _ChannelRun(_SolverRun):
     """The VANS channel: layer-averaged profiles, XDMF fields in ``out_dir`` (when ``fields``)."""
 
     def __init__(self, cfg, out_dir: Path, fields: bool):
@@ -57,13 +74,6 @@ class _ChannelRun:
         self.files = ["fluid.xdmf", "fluid.h5"] if fields else []
         self.edges = np.asarray(self.channel.averager.edges)
 
-    @property
-    def t(self) -> float:
-        return self.solver.t
-
-    def step(self) -> None:
-        self.solver.step()
-
     def sample(self) -> None:
         self.channel.sample()
 
@@ -73,10 +83,6 @@ class _ChannelRun:
     @property
     def n_dofs(self) -> int:
         return int(self.solver.num_dofs)
-
-    @property
-    def timings(self) -> dict:
-        return dict(self.solver.timings)
 
     def failure(self, e) -> dict:
         what = str(e).split("): ", 1)[
@@ -96,7 +102,7 @@ class _ChannelRun:
         self.channel.close()
 
 
-class _ColumnRun:
+class _ColumnRun(_SolverRun):
     """The 1DV column: profiles at the cell centres (u; k and nu_t with k-omega or mixing length)."""
 
     def __init__(self, cfg):
@@ -115,13 +121,6 @@ class _ColumnRun:
         self.rows: dict[str, list[np.ndarray]] = {n: [] for n in self.names}
         self.times: list[float] = []
         self.y = self.solver.profile("ux")[0]
-
-    @property
-    def t(self) -> float:
-        return self.solver.t
-
-    def step(self) -> None:
-        self.solver.step()
 
     def sample(self) -> None:
         self.times.append(float(self.solver.t))
@@ -146,10 +145,6 @@ class _ColumnRun:
     def n_dofs(self) -> int:
         imap = self.solver.W.dofmap.index_map
         return int(imap.size_global * self.solver.W.dofmap.index_map_bs)
-
-    @property
-    def timings(self) -> dict:
-        return dict(self.solver.timings)
 
     def failure(self, e) -> dict:
         sub = "komega" if self.closure == "k-omega" else "momentum"

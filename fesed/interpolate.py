@@ -40,7 +40,8 @@ import numpy as np
 from numba import prange
 
 from fesed.locate import PARALLEL_MIN, Location, _inverse, _q1_map
-from fesed.mesh_data import MeshData, SpaceData, dx_coefficients, dx_function_space
+from fesed import dolfinx_compat as compat
+from fesed.mesh_data import MeshData, SpaceData
 
 NB = dict(cache=True, nogil=True)
 BLOCK = 256
@@ -55,7 +56,7 @@ class FieldEvaluator:
 
     def __init__(self, u, mesh_data: MeshData | None = None):
         self.u = u
-        V = dx_function_space(u)
+        V = compat.function_space(u)
         self.space = SpaceData.from_space(V)
         self.mesh_data = MeshData.from_mesh(V.mesh) if mesh_data is None else mesh_data
         md, sd = self.mesh_data, self.space
@@ -79,7 +80,7 @@ class FieldEvaluator:
             out_v = np.empty((n, sd.ncomp)) if out_v is None else out_v
         if want_grad:
             out_g = np.empty((n, sd.ncomp, md.gdim)) if out_g is None else out_g
-        coeffs = np.asarray(dx_coefficients(self.u))
+        coeffs = np.asarray(compat.coefficients(self.u))
         if coeffs.dtype != np.float64:
             raise TypeError("real (float64) coefficients only")
         cells = np.ascontiguousarray(loc.cells, dtype=np.int32)
@@ -293,15 +294,13 @@ def benchmark(n_particles: int = 100_000, n: int = 37, cell: str = "hexahedron",
     (graded in y), for a random vector field of the given degree; serial. Returns a dict."""
     from mpi4py import MPI
 
-    import dolfinx
     from dolfinx import fem
 
     from fesed.locate import StructuredLocator, TreeLocator
 
-    ct = getattr(dolfinx.mesh.CellType, cell)
-    msh = dolfinx.mesh.create_box(MPI.COMM_SELF, [np.zeros(3), np.ones(3)], [n, n, n], ct)
+    msh = compat.create_box_mesh(MPI.COMM_SELF, np.zeros(3), np.ones(3), [n, n, n], cell)
     msh.geometry.x[:, 1] = msh.geometry.x[:, 1] ** 1.5
-    V = fem.VectorFunctionSpace(msh, ("Lagrange", degree))
+    V = compat.lagrange_space(msh, degree, "vector")
     u = fem.Function(V)
     rng = np.random.default_rng(seed)
     u.x.array[:] = rng.standard_normal(u.x.array.shape)
@@ -323,7 +322,7 @@ def benchmark(n_particles: int = 100_000, n: int = 37, cell: str = "hexahedron",
     t_tree, _ = best(lambda: tree.locate(x))
     t_val, vals = best(lambda: ev.values(loc))
     t_vg, _ = best(lambda: ev.values_and_gradients(loc))
-    t_feval, ref = best(lambda: u.eval(x, loc.cells))
+    t_feval, ref = best(lambda: compat.eval_function(u, x, loc.cells))
     err = float(np.abs(vals - ref).max() / np.abs(ref).max())
     return {"cells": fast.mesh_data.num_cells, "particles": n_particles, "cell": cell, "degree": degree,
             "threads": numba.get_num_threads(),

@@ -43,7 +43,8 @@ import numba
 import numpy as np
 from numba import prange
 
-from fesed.mesh_data import MeshData, dx_bbox_tree, dx_first_colliding_cell
+from fesed import dolfinx_compat as compat
+from fesed.mesh_data import MeshData
 
 NB = dict(cache=True, nogil=True)
 AXIS_NAMES = {"x": 0, "y": 1, "z": 2}
@@ -208,7 +209,7 @@ class TreeLocator(_LocatorBase):
         md = MeshData.from_mesh(msh) if mesh_data is None else mesh_data
         self._setup_axes(md, periodic, axes, lo, hi, tol)
         self.mesh = msh
-        self.tree = dx_bbox_tree(msh)
+        self.tree = compat.bbox_tree(msh)
 
     def locate(self, x) -> Location:
         md = self.mesh_data
@@ -219,7 +220,7 @@ class TreeLocator(_LocatorBase):
         cells = np.full(n, -1, dtype=np.int32)
         idx = np.flatnonzero(ok)
         if len(idx):
-            cells[idx] = dx_first_colliding_cell(self.mesh, self.tree, np.ascontiguousarray(p3[idx]))
+            cells[idx] = compat.first_colliding_cell(self.mesh, self.tree, np.ascontiguousarray(p3[idx]))
         X = np.empty((n, md.tdim))
         pull_back(md, cells, xm, X)
         return Location(cells, X, int(np.count_nonzero(cells < 0)), md)

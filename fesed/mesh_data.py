@@ -14,8 +14,8 @@ evaluation, so changing values need nothing).
 MPI: construction makes no collective calls and packs the cells local to the rank (owned and ghost);
 the coupling is at present used and tested in serial only.
 
-All version-sensitive DOLFINx calls of ``fesed.locate``, ``fesed.interpolate`` and this module are in
-the block marked "DOLFINx 0.5.2 version-sensitive calls" below; porting means editing that block only.
+The DOLFINx calls of ``fesed.locate``, ``fesed.interpolate`` and this module go through
+``fesed.dolfinx_compat`` (the one module to edit when porting).
 """
 from __future__ import annotations
 
@@ -26,86 +26,10 @@ from dataclasses import dataclass
 import basix
 import numpy as np
 
+from fesed import dolfinx_compat as compat
+
 SIMPLICES = ("interval", "triangle", "tetrahedron")
 TENSOR_CELLS = ("interval", "quadrilateral", "hexahedron")
-
-
-# ==================================================================================================
-# DOLFINx 0.5.2 version-sensitive calls (the only DOLFINx API used by fesed.locate, fesed.interpolate
-# and fesed.mesh_data). Newer DOLFINx: BoundingBoxTree -> bb_tree, V.element.basix_element and
-# Function.x changed, AdjacencyList/dofmap.list changed to arrays, mesh.geometry.cmap(s).
-# ==================================================================================================
-def dx_cell_name(msh) -> str:
-    """'interval', 'triangle', 'quadrilateral', 'tetrahedron' or 'hexahedron'."""
-    return msh.topology.cell_type.name
-
-
-def dx_geometry(msh):
-    """(node coordinates (n, 3) view, cell node indices (num_cells, nodes_per_cell) int32, gdim,
-    degree of the coordinate element)."""
-    x = msh.geometry.x
-    dm = msh.geometry.dofmap
-    ncells = dx_num_cells(msh)
-    cells = np.asarray(dm.array, dtype=np.int32).reshape(ncells, -1)
-    degree = msh.ufl_domain().ufl_coordinate_element().degree()
-    return x, cells, int(msh.geometry.dim), int(degree)
-
-
-def dx_num_cells(msh) -> int:
-    """Number of local cells (owned + ghost) on this rank."""
-    imap = msh.topology.index_map(msh.topology.dim)
-    return int(imap.size_local + imap.num_ghosts)
-
-
-def dx_num_owned_cells(msh) -> int:
-    return int(msh.topology.index_map(msh.topology.dim).size_local)
-
-
-def dx_space(V):
-    """Element and dofmap of a (possibly blocked, possibly sub-) Lagrange space.
-
-    Returns (basix element of one component, number of components, cell dofs (num_cells, n) int32,
-    dofmap block size, whether DOF transformations are needed, mesh).
-    """
-    el = V.element
-    be = el.basix_element
-    ncomp = el.space_dimension // be.dim
-    if ncomp * be.dim != el.space_dimension:
-        raise ValueError("mixed elements are not supported: pass a sub-function (w.sub(i))")
-    msh = V.mesh
-    dofs = np.asarray(V.dofmap.list.array, dtype=np.int32).reshape(dx_num_cells(msh), -1)
-    return be, int(ncomp), dofs, int(V.dofmap.bs), bool(el.needs_dof_transformations), msh
-
-
-def dx_function_space(u):
-    return u.function_space
-
-
-def dx_coefficients(u) -> np.ndarray:
-    """The local (owned + ghost) coefficient array of a Function (a view, not a copy)."""
-    return u.x.array
-
-
-def dx_bbox_tree(msh):
-    """Bounding-box tree of the local cells."""
-    import dolfinx.geometry
-
-    return dolfinx.geometry.BoundingBoxTree(msh, msh.topology.dim)
-
-
-def dx_first_colliding_cell(msh, tree, points3: np.ndarray) -> np.ndarray:
-    """Index of the first local cell containing each point ((N, 3), mesh coordinates), -1 for none."""
-    import dolfinx.geometry
-
-    cand = dolfinx.geometry.compute_collisions(tree, points3)
-    coll = dolfinx.geometry.compute_colliding_cells(msh, cand, points3)
-    off = np.asarray(coll.offsets)
-    arr = np.asarray(coll.array, dtype=np.int32)
-    cells = np.full(len(points3), -1, dtype=np.int32)
-    has = off[1:] > off[:-1]
-    cells[has] = arr[off[:-1][has]]
-    return cells
-# ==================================================================================================
 
 
 def basix_cell(name: str):
@@ -147,8 +71,9 @@ class MeshData:
 
     @classmethod
     def from_mesh(cls, msh) -> "MeshData":
-        name = dx_cell_name(msh)
-        x, nodes, gdim, degree = dx_geometry(msh)
+        name = compat.cell_name(msh)
+        x, nodes = msh.geometry.x, compat.geometry_cell_nodes(msh)
+        gdim, degree = int(msh.geometry.dim), compat.geometry_degree(msh)
         if degree != 1:
             raise NotImplementedError(f"coordinate element of degree {degree}: only degree-1 geometry")
         tdim = {"interval": 1, "triangle": 2, "quadrilateral": 2, "tetrahedron": 3, "hexahedron": 3}[name]
@@ -178,7 +103,7 @@ class MeshData:
                 volume = _tensor_cell_volumes(cell_x, ref)
         lo = cell_x.reshape(-1, gdim).min(axis=0) if len(cell_x) else np.zeros(gdim)
         hi = cell_x.reshape(-1, gdim).max(axis=0) if len(cell_x) else np.zeros(gdim)
-        return cls(name, tdim, gdim, simplex, len(cell_x), dx_num_owned_cells(msh), cell_x, ref,
+        return cls(name, tdim, gdim, simplex, len(cell_x), compat.num_owned_cells(msh), cell_x, ref,
                    x0, K, affine, volume, lo, hi)
 
     def midpoints(self) -> np.ndarray:
@@ -248,7 +173,7 @@ class SpaceData:
 
     @classmethod
     def from_space(cls, V) -> "SpaceData":
-        be, ncomp, dofs, bs_dof, needs_T, _ = dx_space(V)
+        be, ncomp, dofs, bs_dof, needs_T, _ = compat.space_layout(V)
         if needs_T:
             raise NotImplementedError("elements needing DOF transformations (Lagrange degree > 2 on some "
                                       "cells) are not supported")

@@ -60,6 +60,7 @@ from typing import Any, get_args, get_origin, get_type_hints
 
 from fesed import schema
 from fesed.column.config import CLOSURES, ColumnConfig
+from fesed.column.config import GRAIN_VELOCITIES as COLUMN_GRAIN_VELOCITIES
 from fesed.column.config import MIXING_LENGTHS as COLUMN_MIXING_LENGTHS
 from fesed.column.config import STARTS as COLUMN_STARTS
 from fesed.fluid.config import ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig, SGSConfig
@@ -404,6 +405,12 @@ _COLUMN_METADATA: dict[str, dict[str, Any]] = {
         "doc": "k-omega drag damping: fluid-grain velocity correlation t_mf (0: full damping)",
         "units": "1",
         "range": "[0, 1)",
+    },
+    "grain_velocity": {
+        "doc": "coupled runs: the x velocity the grains see: point (u at the grain centre) or filtered (u "
+        "smoothed by the coupling's averaging filter, its adjoint: the grains' implicit drag then equals the "
+        "fluid's; point differs by O(1) where u changes over the filter width, as across a bed top)",
+        "range": str(COLUMN_GRAIN_VELOCITIES),
     },
     "drag_c3_omega": {
         "doc": "k-omega drag damping: coefficient of the omega sink (0: none; 0.2 is Hsu et al.'s C3eps = 1.2)",

@@ -42,8 +42,17 @@ initial bed, unless a name says ``_abs``):
   sheet-flow layer's grains (:func:`sheet_layer_cn`): those below y_s moving at >= 0.1 x the column-top
   speed of the instant. g = |gravity| (9.81 m/s^2 where the DEM has none).
 
-Restarts: a recorder built at t > 0 (a restarted run) keeps the rows of the folder's transport.csv from
-before t, so q(t) and the net rate span the whole run; the phase captures restart empty (a warning).
+Restarts: :meth:`SheetFlowRecorder.get_state` / :meth:`~SheetFlowRecorder.set_state` carry everything
+gathered (samples, phase captures and sums, pooled micromechanics, the phases already taken, the next
+sample time) through a checkpoint, so a run interrupted and restarted (``restoring=True``, then
+``set_state``) writes the transport.csv, profiles and micromechanics of the uninterrupted run. Without
+that state (a checkpoint of an older fesed), a recorder built at t > 0 keeps the rows of the folder's
+transport.csv from before t, so q(t) and the net rate span the whole run; the phase captures restart empty
+(a warning).
+
+MPI (a slab-decomposed DEM, the 1DV column on every rank): the fields are the same on every rank, sums over
+grains (the grains' own transport rate) are allreduced, the micromechanics work on the grains and contacts
+gathered to rank 0 (Voronoi there), and rank 0 writes the files.
 
 Files (in out_dir): ``transport.csv`` (rows appended as the run goes, rewritten by :meth:`finish`),
 ``profiles.npz`` / ``profiles.csv``, ``micro_<phase>.npz`` (the last capture used: positions, radii,
@@ -63,6 +72,8 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+
+from fesed import parallel
 
 EPS_S_SHEET = 0.08          # eps_s at the top of the sheet-flow layer (section 4.1) [-]
 PHASES = (0.0, 0.21, 0.5, 0.71)
@@ -260,9 +271,15 @@ def free_stream_eq12(t: float, config) -> float:
 
 
 # ---- micromechanics ----------------------------------------------------------------------------------
-def micro_snapshot(dem) -> dict:
+def micro_snapshot(dem) -> dict | None:
     """Copies of the DEM state the micromechanics need: x [m], radius [m], mass [kg], frozen, box, and the
-    touching pairs as indices (i, j) with the normal force on i [N] (M, 3) and overlap [m]."""
+    touching pairs as indices (i, j) with the normal force on i [N] (M, 3) and overlap [m].
+
+    A distributed engine (fesed.dem.decomposition): the grains gathered and sorted by id and the contacts
+    gathered by id (:func:`fesed.parallel.gather_contacts`), on rank 0; None on the other ranks
+    (collective)."""
+    if parallel.comm_of(dem) is not None:
+        return _gathered_micro_snapshot(dem)
     c = dem.contacts()
     ids = np.asarray(dem.ids)
     if np.array_equal(ids, np.arange(dem.n)):
@@ -277,6 +294,21 @@ def micro_snapshot(dem) -> dict:
             "i": i, "j": j, "fn": np.array(c.normal_force), "overlap": np.array(c.overlap),
             "lo": np.array(dem.lo), "hi": np.array(dem.hi), "periodic": np.array(dem.periodic, dtype=bool),
             "g": g if g > 0 else G_DEFAULT}
+
+
+def _gathered_micro_snapshot(dem) -> dict | None:
+    g = parallel.gather_particles(dem, {"x": dem.x, "radius": dem.radius, "mass": dem.mass,
+                                        "frozen": dem.frozen, "v": dem.v})
+    c = parallel.gather_contacts(dem)
+    if g is None:
+        return None
+    ids = g["ids"]  # sorted: a contact's index is the position of its id
+    i, j = np.searchsorted(ids, c.i), np.searchsorted(ids, c.j)
+    grav = float(np.linalg.norm(dem.gravity))
+    return {"x": g["x"], "radius": g["radius"], "mass": g["mass"], "frozen": g["frozen"].astype(bool),
+            "v": g["v"], "i": i.astype(np.int64), "j": j.astype(np.int64), "fn": np.array(c.normal_force),
+            "overlap": np.array(c.overlap), "lo": np.array(dem.lo), "hi": np.array(dem.hi),
+            "periodic": np.array(dem.periodic, dtype=bool), "g": grav if grav > 0 else G_DEFAULT}
 
 
 def micro_quantities(snap: dict) -> dict:
@@ -371,6 +403,19 @@ class _PhaseStore:
             self.count += 1
             self.periods.append(k)
 
+    def get_state(self) -> dict:
+        return {"sums": {k: np.array(v) for k, v in self.sums.items()}, "count": self.count,
+                "first": None if self.first is None else (self.first[0], dict(self.first[1])),
+                "periods": list(self.periods)}
+
+    def set_state(self, state: dict) -> None:
+        self.sums = {k: np.array(v) for k, v in state["sums"].items()}
+        self.count = int(state["count"])
+        first = state["first"]
+        self.first = (None if first is None
+                      else (int(first[0]), {k: np.array(v) for k, v in first[1].items()}))
+        self.periods = [int(k) for k in state["periods"]]
+
     def result(self) -> tuple[dict | None, int, bool]:
         """(mean arrays, periods averaged, spin_up_only)."""
         if self.count:
@@ -391,8 +436,9 @@ class SheetFlowRecorder:
     """
 
     def __init__(self, sim, out_dir, *, period, y_bed, diameter, phases=PHASES, spin_up_periods=1,
-                 sample_every=None):
+                 sample_every=None, restoring=False):
         self.sim, self.out_dir = sim, Path(out_dir)
+        self.comm = parallel.comm_of(sim.dem)  # a slab-decomposed DEM: sums over ranks, files from rank 0
         self.period, self.y_bed, self.diameter = float(period), float(y_bed), float(diameter)
         if not (self.period > 0 and self.diameter > 0):
             raise ValueError(f"SheetFlowRecorder: period = {period!r} s and diameter = {diameter!r} m must "
@@ -414,8 +460,11 @@ class SheetFlowRecorder:
         self._micro_failures: dict[str, list] = {}     # phase tag -> [first message, captures skipped]
         self._y_nodes = None
         self._next_sample = -math.inf
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        parallel.on_root(self.comm, self.out_dir.mkdir, parents=True, exist_ok=True)
         self._csv = self.out_dir / "transport.csv"
+        self._initial_fields = None
+        if restoring:                            # set_state follows (a run restarted from a checkpoint)
+            return
         self._resume(float(sim.t))
         if getattr(sim, "steps", 0) == 0:        # the initial state: fields from the grains now
             self._initial_fields = self._average_now()
@@ -426,7 +475,16 @@ class SheetFlowRecorder:
 
     def _resume(self, t_now: float) -> None:
         """Start transport.csv; a recorder built later than t = 0.5 dt (a restarted run) keeps the rows of
-        an existing transport.csv with the same columns from before t_now."""
+        an existing transport.csv with the same columns from before t_now (read and written by rank 0)."""
+        rows = parallel.on_root(self.comm, self._restart_csv, t_now)
+        for r in rows:
+            for c, val in zip(TRANSPORT_COLUMNS, r):
+                self.series[c].append(float(val))
+        if rows:
+            self.warnings.append(f"resumed at t = {t_now:.6g} s: {len(rows)} transport samples kept from the "
+                                 f"earlier transport.csv; profiles and micromechanics from t = {t_now:.6g} s on")
+
+    def _restart_csv(self, t_now: float) -> list:
         rows = []
         if t_now > 0.5 * self.dt and self._csv.is_file():
             with open(self._csv, newline="") as fh:
@@ -434,18 +492,58 @@ class SheetFlowRecorder:
             if old and tuple(old[0]) == TRANSPORT_COLUMNS:
                 rows = [r for r in old[1:] if len(r) == len(TRANSPORT_COLUMNS)
                         and float(r[0]) < t_now - 0.5 * self.dt]
-        for r in rows:
-            for c, val in zip(TRANSPORT_COLUMNS, r):
-                self.series[c].append(float(val))
-        if rows:
-            self.warnings.append(f"resumed at t = {t_now:.6g} s: {len(rows)} transport samples kept from the "
-                                 f"earlier transport.csv; profiles and micromechanics from t = {t_now:.6g} s on")
         tmp = self._csv.with_name(self._csv.name + ".tmp")
         with open(tmp, "w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(TRANSPORT_COLUMNS)
             w.writerows(rows)
         os.replace(tmp, self._csv)
+        return rows
+
+    # ---- restart state -------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """Everything the recorder has gathered, for a checkpoint (fesed.checkpoint): the time series, the
+        phase captures (profile sums, micromechanics sums, pooled values, first and last snapshots), the
+        phases and periods already captured, the next sample time, the warnings. With a distributed DEM the
+        micromechanics are rank 0's (computed there), the rest is the same on every rank."""
+        ph = self.phases
+        return {
+            "phases": list(ph), "period": self.period,
+            "series": {c: list(v) for c, v in self.series.items()},
+            "profiles": [self.profiles[p].get_state() for p in ph],
+            "micro": [self.micro[p].get_state() for p in ph],
+            "micro_pool": [list(self.micro_pool[p]) for p in ph],
+            "micro_first": [self.micro_first.get(p) for p in ph],
+            "micro_last": [self.micro_last.get(p) for p in ph],
+            "picked": sorted([ph.index(p), int(k)] for p, k in self.picker.done),
+            "next_sample": float(self._next_sample),
+            "y_nodes": None if self._y_nodes is None else self._y_nodes.copy(),
+            "warnings": list(self.warnings),
+            "micro_failures": {tag: list(v) for tag, v in self._micro_failures.items()},
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Continue from :meth:`get_state` of the same run (same phases and period): the phase averages,
+        pools and the time series go on as if never interrupted; transport.csv is rewritten with the
+        saved samples (by rank 0)."""
+        ph = self.phases
+        if tuple(float(p) for p in state["phases"]) != ph or float(state["period"]) != self.period:
+            raise ValueError(f"SheetFlowRecorder.set_state: saved phases {state['phases']} and period "
+                             f"{state['period']} s differ from this recorder's {list(ph)}, {self.period} s")
+        self.series = {c: [float(v) for v in state["series"][c]] for c in TRANSPORT_COLUMNS}
+        for a, p in enumerate(ph):
+            self.profiles[p].set_state(state["profiles"][a])
+            self.micro[p].set_state(state["micro"][a])
+            self.micro_pool[p] = list(state["micro_pool"][a])
+        self.micro_first = {p: _record(v) for p, v in zip(ph, state["micro_first"]) if v is not None}
+        self.micro_last = {p: _record(v) for p, v in zip(ph, state["micro_last"]) if v is not None}
+        self.picker.done = {(ph[a], int(k)) for a, k in state["picked"]}
+        self._next_sample = float(state["next_sample"])
+        self._y_nodes = None if state["y_nodes"] is None else np.array(state["y_nodes"])
+        self.warnings = list(state["warnings"])
+        self._micro_failures = {tag: list(v) for tag, v in state["micro_failures"].items()}
+        self._initial_fields = None
+        parallel.on_root(self.comm, self._write_transport)
 
     # ---- sampling ------------------------------------------------------------------------------------
     def _average_now(self):
@@ -477,15 +575,17 @@ class SheetFlowRecorder:
         dem = sim.dem
         x, v, r = dem.x, dem.v, dem.radius
         sel = (x[:, 1] < y_s) & ~np.asarray(dem.frozen)
-        q_g = float(np.sum(4.0 / 3.0 * np.pi * r[sel] ** 3 * v[sel, 0]) / self.area)
+        q_g = float(parallel.reduce(self.comm, np.sum(4.0 / 3.0 * np.pi * r[sel] ** 3 * v[sel, 0]))
+                    / self.area)  # over all ranks' grains
         solver = sim.fluid.solver
         u_top = float(solver.u_top()) if hasattr(solver, "u_top") else float(prof.velocity(prof.y[-1:])[0])
         row = (t, t / self.period, q_f, q_p, y_s - self.y_bed, u_top,
                free_stream_eq12(t, getattr(solver, "config", None)), q_g)
         for c, val in zip(TRANSPORT_COLUMNS, row):
             self.series[c].append(float(val))
-        with open(self._csv, "a", newline="") as fh:
-            csv.writer(fh).writerow([repr(float(v)) for v in row])
+        if parallel.is_root(self.comm):
+            with open(self._csv, "a", newline="") as fh:
+                csv.writer(fh).writerow([repr(float(v)) for v in row])
 
     def _capture(self, phase: float, k: int, t: float, prof: ColumnProfiles) -> None:
         counted = k >= self.spin_up_periods
@@ -496,8 +596,13 @@ class SheetFlowRecorder:
         flux = np.interp(self._y_nodes, prof.y, prof.flux_x)
         self.profiles[phase].add(k, {"U_f_x": u, "eps_s": eps, "phi_fluid": eps * u, "phi_particle": flux},
                                  counted)
+        snap = None
+        if self.comm is not None:  # the gather is collective (outside the try); rank 0 computes
+            snap = micro_snapshot(self.sim.dem)
+            if snap is None:
+                return
         try:
-            self._capture_micro(phase, k, t, counted)
+            self._capture_micro(phase, k, t, counted, snap)
         except Exception as e:  # noqa: BLE001 - the micromechanics never stop a run
             tag = phase_tag(phase)
             if tag not in self._micro_failures:
@@ -507,8 +612,8 @@ class SheetFlowRecorder:
                 self._micro_failures[tag] = [msg, 0]
             self._micro_failures[tag][1] += 1
 
-    def _capture_micro(self, phase: float, k: int, t: float, counted: bool) -> None:
-        snap = micro_snapshot(self.sim.dem)
+    def _capture_micro(self, phase: float, k: int, t: float, counted: bool, snap: dict | None = None) -> None:
+        snap = micro_snapshot(self.sim.dem) if snap is None else snap
         qty = micro_quantities(snap)
         mob = ~snap["frozen"]
         y_p = snap["x"][mob, 1]
@@ -545,7 +650,10 @@ class SheetFlowRecorder:
 
     def finish(self) -> dict:
         """Write every file; returns {"transport", "sheetflow", "plots"} for summary.json (also written to
-        ``sheetflow.json``)."""
+        ``sheetflow.json``). With a distributed DEM rank 0 writes and every rank returns its result."""
+        return parallel.on_root(self.comm, self._finish)
+
+    def _finish(self) -> dict:
         self._write_transport()
         self.warnings += [f"{m} ({n} capture(s))" for m, n in self._micro_failures.values()]
         self._micro_failures = {}
@@ -671,6 +779,11 @@ class SheetFlowRecorder:
         write_force_network(self.out_dir / name, snap["x"], snap["i"], snap["j"], snap["fn"], lo=snap["lo"],
                             hi=snap["hi"], periodic=snap["periodic"], mass=snap["mass"], g=snap["g"])
         return name
+
+
+def _record(saved) -> tuple:
+    """A micro_first / micro_last entry read back from a checkpoint (tuples may come back as lists)."""
+    return tuple(saved)
 
 
 def _savez(path: Path, **arrays) -> None:

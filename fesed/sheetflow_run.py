@@ -9,7 +9,11 @@ exists; its particles become the DEM's; :meth:`SheetFlowRun.attach` then builds 
 :meth:`after_step` runs after every coupling step; :meth:`finish` returns the summary entries: ``bed`` (the
 bed: counts, y_bed, settling record, cache file), ``grains`` (:func:`grain_checks`) and the recorder's
 ``transport``, ``sheetflow``, ``plots``. The recorder module is imported only when a run needs it; if it
-cannot be imported the run goes on without it and says so in ``sheetflow_warnings``.
+cannot be imported the run goes on without it and says so in ``sheetflow_warnings``. A restarted run
+builds the recorder with ``restoring=True`` and gives it its saved state (:meth:`SheetFlowRun.set_state`).
+
+MPI (``comm``, a slab-decomposed DEM): rank 0 builds or loads the bed and broadcasts it; the history's
+means over grains are over all ranks' grains and :func:`grain_checks` works on the gathered grains.
 """
 from __future__ import annotations
 
@@ -18,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fesed import parallel
 from fesed.sheetflow_bed import Bed, scene_bed
 
 
@@ -36,10 +41,22 @@ def grain_checks(dem, bed: Bed, x0_frozen: np.ndarray) -> dict:
     """Conservation and motion of the grains at the end of a run: particle count and total grain volume
     against the bed's [m^3], the largest frozen-grain displacement [m] and speed [m/s] (both 0), the mean x
     velocity of the mobile grains of the initial bed's top layer (centres above y_bed - d) and of the rest
-    [m/s], and the number of grains above the column top or below its bottom."""
-    x, v, r = np.asarray(dem.x), np.asarray(dem.v), np.asarray(dem.radius)
-    frozen = np.asarray(dem.frozen)
-    ids = np.asarray(dem.ids)
+    [m/s], and the number of grains above the column top or below its bottom.
+
+    A distributed DEM: of the grains gathered to rank 0 in id order (the serial row order, so the sums are
+    the serial ones for the same grains), the result on every rank (collective)."""
+    comm = parallel.comm_of(dem)
+    if comm is not None:
+        g = parallel.gather_particles(dem, {"x": dem.x, "v": dem.v, "radius": dem.radius,
+                                            "frozen": dem.frozen})
+        return parallel.on_root(comm, lambda: _grain_checks(g["x"], g["v"], g["radius"],
+                                                            g["frozen"].astype(bool), g["ids"], bed,
+                                                            x0_frozen))
+    return _grain_checks(np.asarray(dem.x), np.asarray(dem.v), np.asarray(dem.radius),
+                         np.asarray(dem.frozen), np.asarray(dem.ids), bed, x0_frozen)
+
+
+def _grain_checks(x, v, r, frozen, ids, bed: Bed, x0_frozen: np.ndarray) -> dict:
     d = 2.0 * float(bed.radius.max())
     order = np.argsort(ids)
     xf = x[order][bed.frozen]
@@ -48,7 +65,7 @@ def grain_checks(dem, bed: Bed, x0_frozen: np.ndarray) -> dict:
     vol = float(np.sum(4.0 / 3.0 * np.pi * r**3))
     vol_bed = float(np.sum(4.0 / 3.0 * np.pi * bed.radius**3))
     return {
-        "n_particles": int(dem.n), "n_particles_bed": bed.n,
+        "n_particles": int(len(x)), "n_particles_bed": bed.n,
         "grain_volume_m3": vol, "grain_volume_bed_m3": vol_bed,
         "frozen_max_displacement_m": float(np.max(np.abs(xf - x0_frozen))) if xf.size else 0.0,
         "frozen_max_speed_m_s": float(np.max(np.abs(v[frozen]))) if frozen.any() else 0.0,
@@ -63,9 +80,10 @@ def grain_checks(dem, bed: Bed, x0_frozen: np.ndarray) -> dict:
 class SheetFlowRun:
     """The bed and the recorder of one sheet-flow run (module docstring)."""
 
-    def __init__(self, scene, out_dir: str | Path):
+    def __init__(self, scene, out_dir: str | Path, comm=None):
         self.scene, self.out_dir = scene, Path(out_dir)
-        self.bed = scene_bed(scene, self.out_dir)
+        self.comm = comm  # MPI: rank 0 builds (or loads) the bed and sends it to the others
+        self.bed = parallel.on_root(comm, scene_bed, scene, self.out_dir)
         self.recorder = None
         self.warnings: list[str] = []
         self.history = {"t": [], "top_vx": [], "u_top": [], "u_eq12": []}
@@ -74,8 +92,9 @@ class SheetFlowRun:
     def particles(self) -> dict:
         return self.bed.particles()
 
-    def attach(self, sim) -> None:
-        """Build the recorder on ``sim`` (before its first step) when the scene has [sheetflow]."""
+    def attach(self, sim, restoring: bool = False) -> None:
+        """Build the recorder on ``sim`` (before its first step) when the scene has [sheetflow];
+        ``restoring``: the run goes on from a checkpoint (:meth:`set_state` follows)."""
         self.sim = sim
         d = 2.0 * float(self.bed.radius.max())
         sf = self.scene.sheetflow
@@ -90,7 +109,7 @@ class SheetFlowRun:
         f = self.scene.fluid.forcing
         self.recorder = SheetFlowRecorder(sim, self.out_dir, period=f.period, y_bed=self.bed.y_bed,
                                           diameter=d, phases=sf.phases, spin_up_periods=sf.spin_up_periods,
-                                          sample_every=sf.sample_every)
+                                          sample_every=sf.sample_every, restoring=restoring)
 
     def after_step(self, sim=None) -> None:
         """After every coupling step: the recorder's sampling."""
@@ -100,12 +119,16 @@ class SheetFlowRun:
     def record(self) -> None:
         """A sample of the history (every chunk of the run loop): mean x velocity [m/s] of the mobile grains
         now above y_bed - d (the top layer and whatever moves above it), the column's top velocity and
-        eq. 12's free stream [m/s]."""
+        eq. 12's free stream [m/s]. Collective with a distributed DEM (the mean over all ranks' grains)."""
         sim = self.sim
         x, v = np.asarray(sim.dem.x), np.asarray(sim.dem.v)
         top = ~np.asarray(sim.dem.frozen) & (x[:, 1] > self.bed.y_bed - 2.0 * float(self.bed.radius.max()))
         self.history["t"].append(float(sim.t))
-        self.history["top_vx"].append(float(v[top, 0].mean()) if top.any() else math.nan)
+        if self.comm is None:
+            self.history["top_vx"].append(float(v[top, 0].mean()) if top.any() else math.nan)
+        else:
+            total, count = parallel.reduce(self.comm, [float(v[top, 0].sum()), float(top.sum())])
+            self.history["top_vx"].append(float(total / count) if count else math.nan)
         solver = getattr(sim.fluid, "solver", None)
         u_top = float(solver.u_top()) if hasattr(solver, "u_top") else math.nan
         self.history["u_top"].append(u_top)
@@ -125,9 +148,10 @@ class SheetFlowRun:
         rec = self.recorder
         if rec is not None and state.get("recorder") is not None and hasattr(rec, "set_state"):
             rec.set_state(state["recorder"])
-        elif rec is not None:
-            self.warnings.append("restarted from a checkpoint without the recorder's state: transport rate, "
-                                 "profiles and micromechanics cover the time after the restart only")
+        elif rec is not None:  # a checkpoint without it: the earlier transport.csv rows, captures anew
+            rec._resume(float(self.sim.t))
+            self.warnings.append("restarted from a checkpoint without the recorder's state: profiles and "
+                                 "micromechanics cover the time after the restart only")
 
     def finish(self, status: str) -> dict:
         """The summary entries (module docstring); the recorder's files are written unless the run blew up."""

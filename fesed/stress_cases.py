@@ -64,6 +64,20 @@ def _dem(x, v, *, dt_factor, restitution=0.5, friction=0.0, walls=(), gravity=(0
     return dem, tc
 
 
+def _dem_check(dem, mon):
+    """(check, peak): the check of a DEM ``guarded_run`` (``mon.check_dem``) that also records the largest
+    overlap over d seen, in peak["overlap"]."""
+    peak = {"overlap": 0.0}
+
+    def check(k):
+        c = dem.contacts()
+        if len(c.overlap):
+            peak["overlap"] = max(peak["overlap"], float(np.max(c.overlap)) / D)
+        return mon.check_dem(dem, k, dem.time)
+
+    return check, peak
+
+
 # ------------------------------------------------------------------------------------------ DEM
 def dem_collision(dt_factor: float, restitution: float = 0.5, v0: float = 0.1) -> dict:
     """Two grains meet head-on at +-v0; checks every step (overlap, speed, NaN)."""
@@ -73,13 +87,7 @@ def dem_collision(dt_factor: float, restitution: float = 0.5, v0: float = 0.1) -
     e_in = dem.kinetic_energy()
     bound = energy_bound_speed(v0, 0.0, 20 * D, D, dem.dt)
     mon = StabilityMonitor(bound, energy=(e_in, e_in))  # an isolated collision can only lose energy
-    peak = {"overlap": 0.0}
-
-    def check(k):
-        c = dem.contacts()
-        if len(c.overlap):
-            peak["overlap"] = max(peak["overlap"], float(np.max(c.overlap)) / D)
-        return mon.check_dem(dem, k, dem.time)
+    check, peak = _dem_check(dem, mon)
 
     nsteps = int(math.ceil(3.0 * tc / dem.dt)) + int(math.ceil(0.2 * D / v0 / dem.dt))
     t0 = time.perf_counter()
@@ -113,13 +121,7 @@ def dem_bed(dt_factor: float, layers=(4, 6, 4), restitution: float = 0.01, t_end
     bound = energy_bound_speed(0.0, G, hi[1], D, dem.dt)
     m = RHO_S * math.pi / 6 * D**3
     mon = StabilityMonitor(bound, energy=(mechanical_energy(dem), dem.n * m * G * D))
-    peak = {"overlap": 0.0}
-
-    def check(k):
-        c = dem.contacts()
-        if len(c.overlap):
-            peak["overlap"] = max(peak["overlap"], float(np.max(c.overlap)) / D)
-        return mon.check_dem(dem, k, dem.time)
+    check, peak = _dem_check(dem, mon)
 
     n = int(round(t_end / dem.dt))
     t0 = time.perf_counter()
@@ -178,13 +180,7 @@ def dem_shot(speed: float, restitution: float = 0.01, layers: int = 2) -> dict:
     bound = energy_bound_speed(speed, G, hi[1], D, dem.dt)
     e0 = mechanical_energy(dem)
     mon = StabilityMonitor(bound, energy=(e0, dem.kinetic_energy()))
-    peak = {"overlap": 0.0}
-
-    def check(k):
-        c = dem.contacts()
-        if len(c.overlap):
-            peak["overlap"] = max(peak["overlap"], float(np.max(c.overlap)) / D)
-        return mon.check_dem(dem, k, dem.time)
+    check, peak = _dem_check(dem, mon)
 
     n = int(math.ceil((0.5 * D / speed + 4 * tc) / dem.dt))
     t0 = time.perf_counter()

@@ -50,7 +50,7 @@ _VERTEX_RULE = {"interval": "GLL", "triangle": "vertex", "tetrahedron": "vertex"
 def vertex_measure(msh) -> ufl.Measure:
     """dx with the vertex quadrature rule of the mesh's cell: the mass form ``u v dx_v`` is the row-sum
     lumped mass matrix of P1/Q1 on affine cells (simplices, parallelograms, parallelepipeds)."""
-    rule = _VERTEX_RULE[msh.ufl_cell().cellname()]
+    rule = _VERTEX_RULE[ufl.domain.as_domain(msh).ufl_cell().cellname()]  # pure UFL: any DOLFINx version
     return ufl.Measure("dx", domain=msh, metadata={"quadrature_rule": rule, "quadrature_degree": 1})
 
 

@@ -7,6 +7,7 @@ from typing import Callable, Mapping, Optional, Union
 
 CLOSURES = ("laminar", "k-omega", "mixing-length")
 MIXING_LENGTHS = ("van-driest", "bed-integral")
+GRAIN_VELOCITIES = ("point", "filtered")
 STARTS = ("auto", "laminar-periodic", "rest", "wall-law")
 
 
@@ -60,6 +61,12 @@ class ColumnConfig:
     drag_damping: bool = False
     drag_t_mf: float = 0.0           #: t_mf, fluid-grain velocity correlation [-]; 0: full damping
     drag_c3_omega: float = 0.0       #: c3_omega [-]; 0: no omega term (Hsu et al.'s k-eps C3eps = 1.2 is 0.2)
+    #: coupled runs: the x velocity the grains see (fesed.coupling.ColumnFluid.at_particles): "point", u at
+    #: the grain centre; "filtered", u smoothed by the coupling's averaging filter, the adjoint of its deposit
+    #: and filter, so that the grains' drag sum K_p (u_p - v_p) equals the fluid's implicit drag loss
+    #: A int beta (u - U_s) dy (to the P2 -> P1 interpolation); "point" differs from it by O(1) where u
+    #: changes over the filter width, as across a bed top
+    grain_velocity: str = "point"
     #: PETSc option overrides, full names without the dash: prefixes fesed_column_momentum_ (laminar,
     #: mixing length) and fesed_column_komega_ (k-omega), e.g. {"fesed_column_komega_snes_max_it": 80}
     petsc_options: Mapping[str, object] = field(default_factory=dict)
@@ -103,6 +110,8 @@ class ColumnConfig:
             _finite(self, "eps_s_max")
             if not 0.0 < self.eps_s_max <= 1.0:
                 _fail("eps_s_max", self.eps_s_max, "0 < eps_s_max <= 1, or None (the field's maximum)")
+        if self.grain_velocity not in GRAIN_VELOCITIES:
+            _fail("grain_velocity", self.grain_velocity, " | ".join(GRAIN_VELOCITIES))
         if not isinstance(self.drag_damping, bool):
             _fail("drag_damping", self.drag_damping, "True | False")
         _finite(self, "drag_t_mf")

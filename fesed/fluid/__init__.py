@@ -7,7 +7,7 @@ Modules: ``config`` (parameters), ``mesh`` (channel and meshio domains, boundary
 (dolfinx_mpc constraints and boundary checks), ``linear`` (one sub-solve: matrix, KSP, options prefix),
 ``solver`` (:class:`VANSSolver`), ``schemes`` (IPCS and coupled), ``profiles`` (horizontal averages),
 ``output`` (XDMF), ``channel`` (:class:`VANSChannel`: the oscillatory channel end to end), ``analytic``
-(Stokes layer, half-Poiseuille), ``compat`` (the version-sensitive DOLFINx calls).
+(Stokes layer, half-Poiseuille). The version-sensitive DOLFINx calls are in ``fesed.dolfinx_compat``.
 """
 
 from fesed.fluid.config import (ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig, SGSConfig,

@@ -21,7 +21,7 @@ from petsc4py import PETSc
 import numpy as np
 from dolfinx import fem
 
-from fesed.fluid import compat
+from fesed import dolfinx_compat as compat
 
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     "momentum": {"ksp_type": "gmres", "pc_type": "bjacobi", "sub_pc_type": "ilu", "ksp_rtol": 1e-8},

@@ -18,7 +18,7 @@ from mpi4py import MPI
 
 import numpy as np
 
-from fesed.fluid import compat
+from fesed import dolfinx_compat as compat
 from fesed.fluid.config import ChannelConfig
 
 MARKERS = {"bed": 1, "top": 2, "x_min": 3, "x_max": 4, "z_min": 5, "z_max": 6, "wall": 7}

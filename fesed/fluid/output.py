@@ -10,7 +10,7 @@ from pathlib import Path
 
 from dolfinx import fem
 
-from fesed.fluid import compat
+from fesed import dolfinx_compat as compat
 
 
 class XDMFOutput:

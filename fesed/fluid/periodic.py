@@ -13,7 +13,7 @@ from mpi4py import MPI
 import numpy as np
 from scipy.spatial import cKDTree
 
-from fesed.fluid import compat
+from fesed import dolfinx_compat as compat
 from fesed.fluid.mesh import AXES, FluidDomain
 
 SLAVE_TAG = 1

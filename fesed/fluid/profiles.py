@@ -13,7 +13,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from fesed.fluid import compat
+from fesed import dolfinx_compat as compat
 from fesed.fluid.mesh import FluidDomain
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from fesed.fluid import compat
+from fesed import dolfinx_compat as compat
 from fesed.fluid.linear import LinearSubSolve
 from fesed.fluid.periodic import periodic_constraint
 from fesed.forms import vans

@@ -27,7 +27,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from fesed.fluid import compat
+from fesed import dolfinx_compat as compat
 from fesed.fluid.config import FluidConfig
 from fesed.fluid.linear import FluidSolveError, LinearSubSolve
 from fesed.fluid.mesh import FluidDomain

@@ -167,3 +167,42 @@ def test_drag_damping_of_omega_follows_its_ode():
     exact = a * w0 * np.exp(-a * t) / (a + beta0 * w0 * (1.0 - np.exp(-a * t)))
     np.testing.assert_allclose(om, exact, rtol=2e-3)
     assert om[-1] < 0.85 * w0
+
+
+# ---- coupled: the sheet-flow scenes' default closure -----------------------------------------------
+U1, U2, T = 1.06, 0.22, 5.0
+
+
+@pytest.fixture(scope="module")
+def mini_crest(tmp_path_factory):
+    """sheetflow-mini as shipped ([fluid.column]: k-omega with drag damping, grains see the filtered u)
+    on a quarter of its area (720 grains), t = 0 ... 1.5 s = 0.3 T through the onshore crest."""
+    from fesed.cli import main
+
+    out = tmp_path_factory.mktemp("bed_closure") / "mini"
+    cache = tmp_path_factory.mktemp("beds")
+    args = ["run", "sheetflow-mini", "--out", str(out)]
+    for o in ("run.progress=false", "domain.hi=[0.004780460228890102, 0.075, 0.00276]",
+              f'particles.bed.cache="{cache}"', "run.t_end=1.5", "run.output_every=0.75",
+              "output.particles=false", "output.plots=false"):
+        args += ["--set", o]
+    assert main(args) == 0
+    return json.loads((out / "summary.json").read_text())
+
+
+def test_sheetflow_default_keeps_the_free_stream_and_moves_the_bed(mini_crest):
+    s = mini_crest
+    col = s["scene"]["fluid"]["column"]
+    assert col["closure"] == "k-omega" and col["drag_damping"] and col["grain_velocity"] == "filtered"
+    h = s["sheetflow_history"]
+    t, u_top, u12, vx = (np.array(h[k]) for k in ("t", "u_top", "u_eq12", "top_vx"))
+    w = 2.0 * math.pi / T
+    np.testing.assert_allclose(u12, U1 * np.sin(w * t) - U2 * np.cos(2 * w * t), atol=1e-12)
+    # the column top is the free stream of eq. 12 over the whole 0.3 T (within 3 % of u1 + u2)
+    assert t[-1] == pytest.approx(1.5) and np.max(np.abs(u_top - u12)) < 0.03 * (U1 + U2)
+    # the bed top moves onshore at the crest (t/T = 0.2 ... 0.26), and the rate q of eq. 14 is onshore
+    crest = (t > 1.0) & (t < 1.3)
+    assert np.all(vx[crest] > 5e-3), vx[crest]
+    tr = s["transport"]
+    tq, q = np.array(tr["t"]), np.array(tr["q"])
+    assert np.all(q[(tq > 1.0) & (tq < 1.3)] > 0.0)

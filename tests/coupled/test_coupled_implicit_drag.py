@@ -35,7 +35,7 @@ D, H, W = 1.0e-3, 0.01, 5.0e-3
 def dense_bed(dt: float, implicit: bool) -> CoupledSimulation:
     x = lattice_positions((5, 10, 5), spacing=D, origin=(D / 2, D / 2, D / 2))
     dem = DEM(x, 0.5 * D, 2650.0, (0.0, 0.0, 0.0), (W, H, W), (True, False, True),
-              contact=ContactParams(kn=20.0, restitution=0.01, friction=0.4), dt=1e-4, skin=0.2 * D,
+              contact=ContactParams(kn=20.0, restitution=0.01, friction=0.4), dt=5e-5, skin=0.2 * D,
               walls=(PlaneWall((0.0, 0.0, 0.0), (0.0, 1.0, 0.0)),), gravity=(0.0, 0.0, 0.0),
               frozen=np.ones(len(x), dtype=bool))
     cfg = ColumnConfig(H=H, n_cells=40, grading=0.0, period=None, dpdx=-10.0, dt=dt, closure="laminar")

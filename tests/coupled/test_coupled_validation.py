@@ -39,7 +39,7 @@ from scipy.optimize import brentq
 from fesed.averaging import AveragingParams
 from fesed.closures import FluidForceConfig, drag_law, settling_velocity
 from fesed.column import ColumnConfig
-from fesed.coupled_scene import BedConfig, column_simulation, settling_grain
+from fesed.coupled_scene import BedConfig, column_simulation, periodic_suspension, settling_grain
 from fesed.coupling import CouplingConfig
 from fesed.dem import lattice_positions
 
@@ -117,24 +117,10 @@ def test_sedifoam_single_particle_relaxation(shared_dir):
         assert abs(v[-1] - ref[-1, 1]) < 0.02 * U                # the same final velocity
 
 
-def periodic_suspension(eps_s, layers=(4, 8, 4), d=0.27e-3):
-    s = d * (np.pi / 6 / eps_s) ** (1.0 / 3.0)
-    nx, ny, nz = layers
-    x = lattice_positions(layers, spacing=s, origin=(0.5 * s, 0.5 * s, 0.5 * s), jitter=0.02 * (s - d),
-                          seed=3)
-    H = ny * s
-    bed = BedConfig(x=x, lo=(0.0, 0.0, 0.0), hi=(nx * s, H, nz * s), radius=0.5 * d, density=RHO_S,
-                    periodic=(True, True, True), walls=())
-    column = ColumnConfig(H=H, n_cells=2 * ny, grading=0.0, period=None, dpdx=0.0, dt=2e-4)
-    coupling = CouplingConfig(forces=FluidForceConfig(drag="syamlal-obrien", lift=False),
-                              averaging=AveragingParams(bandwidth=6.0 * d), threads=1)
-    return column_simulation(column, bed, coupling, q=0.0)
-
-
 @pytest.mark.parametrize("eps_s", [0.1, 0.3, 0.5])
 def test_periodic_suspension_slip_is_the_hindered_settling_of_the_law(eps_s):
     d = 0.27e-3
-    sim = periodic_suspension(eps_s, d=d)
+    sim = periodic_suspension(eps_s, d=d, rho_s=RHO_S)
     sim.run(until=0.04)
     eps_f = 1.0 - eps_s
     e = sim.fields.eps_f.x.array
@@ -174,3 +160,23 @@ def test_packed_bed_below_minimum_fluidization_follows_ergun():
     dp = -fem.assemble_scalar(fem.form(sim.fluid.dpdy * ufl.dx))
     ref = ergun_dp_per_length(q, eps_f, d) * L
     assert dp == pytest.approx(ref, rel=0.10), f"dp {dp:.4f} Pa, Ergun {ref:.4f} Pa"
+
+
+def test_a_grain_across_a_periodic_face_between_rebuilds_is_still_deposited():
+    """The DEM wraps positions only at neighbour-list rebuilds; the 1DV column's locator is not periodic
+    along y, so the coupling must wrap before locating or the grain drops out of eps_s for a while
+    (benchmarks/hindered_settling.py saw the slip spike by up to 75 % when that happened)."""
+    from fesed.coupled_scene import periodic_suspension
+
+    sim = periodic_suspension(0.3, layers=(3, 4, 3))
+    H = sim.dem.hi[1]
+    sim.dem.x[0, 1] = -0.01 * H  # just below the periodic face, as between two rebuilds
+    sim.dem.x[1, 1] = H + 0.01 * H
+    sim.step()
+    assert sim.n_outside == 0
+    vol = float(np.sum(np.pi / 6 * (2 * sim.dem.radius) ** 3))
+    from dolfinx import fem
+    import ufl
+
+    total = sim.fluid.area * fem.assemble_scalar(fem.form(sim.fields.eps_s * ufl.dx))
+    assert total == pytest.approx(vol, rel=1e-12)

@@ -4,6 +4,7 @@ output folder is created, for both `fesed check` and `fesed run`."""
 import pytest
 
 from fesed.cli import main
+from fesed_cli_checks import check_bad_override
 
 SG, FB = "settling-grain", "fluidized-bed"
 
@@ -68,15 +69,7 @@ CASES = {
 @pytest.mark.parametrize("command", ["check", "run"])
 def test_bad_coupled_input_names_the_key_and_writes_nothing(command, scene, overrides, expected, tmp_path,
                                                             capsys):
-    out = tmp_path / "out"
-    argv = [command, scene] + [a for o in overrides for a in ("--set", o)]
-    rc = main(argv + (["--out", str(out)] if command == "run" else []))
-    err = capsys.readouterr().err
-    assert rc == 2, err
-    for text in expected:
-        assert text in err, f"{text!r} not in error:\n{err}"
-    assert "Traceback" not in err
-    assert not out.exists(), "an output folder was created for an invalid scene"
+    check_bad_override(command, scene, overrides, expected, tmp_path, capsys)
 
 
 def test_coupling_table_without_a_fluid_is_rejected(tmp_path, capsys):

@@ -4,6 +4,7 @@ and no output folder is created."""
 import pytest
 
 from fesed.cli import main
+from fesed_cli_checks import check_bad_file, check_bad_override
 
 ONE_D, TWO_D, LES = "stokes-layer-1dv", "stokes-layer", "channel-les"
 
@@ -149,34 +150,17 @@ FILE_CASES = {
 }
 
 
-def _assert_clean_failure(rc, err, expected, out):
-    assert rc == 2
-    for text in expected:
-        assert text in err, f"{text!r} not in error:\n{err}"
-    assert "Traceback" not in err
-    assert not out.exists(), "an output folder was created for an invalid scene"
-
-
 @pytest.mark.parametrize("scene, overrides, expected", OVERRIDE_CASES.values(), ids=OVERRIDE_CASES.keys())
 @pytest.mark.parametrize("command", ["check", "run"])
 def test_bad_fluid_override_is_reported_and_nothing_written(
     command, scene, overrides, expected, tmp_path, capsys
 ):
-    out = tmp_path / "out"
-    argv = [command, scene] + [a for o in overrides for a in ("--set", o)]
-    rc = main(argv + (["--out", str(out)] if command == "run" else []))
-    _assert_clean_failure(rc, capsys.readouterr().err, expected, out)
+    check_bad_override(command, scene, overrides, expected, tmp_path, capsys)
 
 
 @pytest.mark.parametrize("text, expected", FILE_CASES.values(), ids=FILE_CASES.keys())
 def test_bad_fluid_scene_file_is_reported_and_nothing_written(text, expected, tmp_path, capsys):
-    path = tmp_path / "scene.toml"
-    path.write_text(text)
-    out = tmp_path / "out"
-    rc = main(["run", str(path), "--out", str(out)])
-    err = capsys.readouterr().err
-    _assert_clean_failure(rc, err, expected, out)
-    assert str(path) in err
+    check_bad_file(text, expected, tmp_path, capsys)
 
 
 def test_the_good_fluid_file_is_valid(tmp_path, capsys):

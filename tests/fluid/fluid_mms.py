@@ -13,7 +13,8 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from fesed.fluid import ChannelConfig, FluidConfig, SchemeConfig, compat
+from fesed import dolfinx_compat as compat
+from fesed.fluid import ChannelConfig, FluidConfig, SchemeConfig
 from fesed.fluid.mesh import build_channel
 from fesed.fluid.solver import VANSSolver
 

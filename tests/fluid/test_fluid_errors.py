@@ -85,7 +85,7 @@ def test_inconsistent_boundary_markers(monkeypatch, change, message):
 
 def test_facets_marked_on_the_wrong_plane(monkeypatch):
     """Bed facets relabelled as the periodic face x_max."""
-    from fesed.fluid import compat
+    from fesed import dolfinx_compat as compat
 
     domain = build_channel(_channel_2d())
     tags = domain.facet_tags
@@ -99,7 +99,7 @@ def test_facets_marked_on_the_wrong_plane(monkeypatch):
 
 
 def test_unnamed_marker_value(monkeypatch):
-    from fesed.fluid import compat
+    from fesed import dolfinx_compat as compat
 
     domain = build_channel(_channel_2d())
     values = domain.facet_tags.values.copy()

@@ -14,7 +14,7 @@ import ufl
 from dolfinx import fem
 from fluid_mms import MMSRun
 
-from fesed.fluid import compat
+from fesed import dolfinx_compat as compat
 
 TIGHT = {name: {"ksp_rtol": 1e-12, "ksp_atol": 1e-16}
          for name in ("momentum", "pressure", "correction", "pressure_update")}

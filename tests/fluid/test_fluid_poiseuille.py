@@ -56,7 +56,7 @@ def test_half_poiseuille_exact(depth, cell, scheme, nx):
 def test_constraint_ties_slave_faces_to_masters(depth, cell):
     """Back-substitution gives every dof on x = L (z = W) the value of its partner on x = 0 (z = 0): a
     field equal to x + 10 z everywhere ends up with 0 + 0 on the slave faces, edges and corners."""
-    from fesed.fluid import compat
+    from fesed import dolfinx_compat as compat
 
     cfg = ChannelConfig(length=1.5, height=1.0, depth=depth, nx=3, ny=2, nz=2, cell=cell, forcing=None,
                         start="rest")

@@ -9,7 +9,7 @@ import pytest
 import ufl
 from dolfinx import fem
 
-import fesed.fluid.compat as compat
+import fesed.dolfinx_compat as compat
 from fesed.fluid import ChannelConfig, FluidConfig, SGSConfig, SteadyForcing
 from fesed.fluid.channel import VANSChannel
 from fesed.fluid.linear import LinearSubSolve

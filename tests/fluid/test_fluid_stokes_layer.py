@@ -13,7 +13,8 @@ import pytest
 import ufl
 from dolfinx import fem
 
-from fesed.fluid import ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig, compat
+from fesed import dolfinx_compat as compat
+from fesed.fluid import ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig
 from fesed.fluid.analytic import stokes_layer, stokes_thickness
 from fesed.fluid.channel import VANSChannel
 

@@ -109,7 +109,28 @@ def drift(steps=6000):
                  "px_scale": n * m * gx * dem.time, "distance_m": 0.5 * gx * dem.time**2}
 
 
-CASES = {"shaken-box": shaken_box, "bed": bed, "drift": drift}
+def state():
+    """Checkpoint state of the distributed engine: every array it holds is saved per rank or rebuilt, and
+    set_state(get_state()) on a second engine built from the same grains continues bit for bit (the
+    shaken box: contacts, histories and migrations across the rank boundary)."""
+    dem, _ = shaken_box(steps=500)
+    saved = COMM.bcast(dem.get_state() if COMM.size > 1 else {"ranks": [dem.get_state()]})
+    twin, _ = shaken_box(steps=0)
+    twin.set_state(saved if COMM.size > 1 else saved["ranks"][0])
+    for d in (dem, twin):
+        d.run(500)
+    a, b = (gathered(d, x=d.x, v=d.v, omega=d.omega) for d in (dem, twin))
+    rebuilt = {"lo", "hi", "periodic", "gravity", "_wall_point", "_wall_normal", "_fbuf", "_tbuf", "_rowbuf",
+               "_bounds", "_send_r", "_send_l", "_recv_l", "_recv_r", "_red", "_all_ids"}
+    listed = set(dem.STATE_ARRAYS) | set(getattr(dem, "RANK_ARRAYS", ("_mass",)))
+    unlisted = sorted({k for k, v in vars(dem).items() if isinstance(v, np.ndarray)} - listed - rebuilt)
+    out = {"unlisted": COMM.allreduce(unlisted)}
+    if a is not None:
+        out["restored_equal"] = all(np.array_equal(a[k], b[k]) for k in ("ids", "x", "v", "omega"))
+    return dem, out
+
+
+CASES = {"shaken-box": shaken_box, "bed": bed, "drift": drift, "state": state}
 
 
 def main():

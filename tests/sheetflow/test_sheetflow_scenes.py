@@ -91,8 +91,13 @@ def test_mini_covers_the_onshore_peak_at_a_resolved_dem_step():
 
 
 def test_the_run_script_defaults_to_the_mini_scene(repo_root):
-    text = (repo_root / "run").read_text()
-    assert "set -- sheetflow-mini" in text
+    from fesed import cli
+
+    # ./run is `fesed run "$@"`, whose default scene is the mini one; the parser's default must load
+    assert 'exec .venv/bin/fesed run "$@"' in (repo_root / "run").read_text()
+    assert cli.DEFAULT_SCENE == "sheetflow-mini"
+    args = cli.build_parser().parse_args(["run", "--out", "x"])
+    assert args.scene is None and "sheetflow-mini" in cli.builtin_scenes()
 
 
 def test_bed_and_sheetflow_tables_document_every_key(capsys):

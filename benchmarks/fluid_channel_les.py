@@ -734,14 +734,17 @@ def main(argv=None) -> int:
     ap.add_argument("--t-end", type=float, default=40.0, help="simulated time [delta / u_tau]")
     ap.add_argument("--t-avg", type=float, default=None,
                     help="start of the average (default: after the first 40 %% of this run's simulated time)")
-    ap.add_argument("--max-wall", type=float, default=2400.0, help="wall seconds for the time loop (0: none)")
-    ap.add_argument("--quadrature", type=int, default=None,
-                    help="quadrature degree of all forms (default: the solver's, 2 k + 2 = 6 with SGS)")
-    ap.add_argument("--rtol", type=float, default=None,
-                    help="KSP rtol of momentum, correction, pressure update and k (default: solver's 1e-8)")
+    ap.add_argument("--max-wall", type=float, default=960.0, help="wall seconds for the time loop (0: none)")
+    ap.add_argument("--quadrature", type=int, default=5,
+                    help="quadrature degree of all forms (5: exact for the polynomial terms of P2 on affine "
+                         "cells; 0: the solver's default, 2 k + 2 = 6 with SGS)")
+    ap.add_argument("--rtol", type=float, default=1e-6,
+                    help="KSP rtol of momentum, correction, pressure update and k (0: the solver's 1e-8)")
     ap.add_argument("--k-init", type=float, default=1e-2)
     ap.add_argument("--sgs", default="keqn", choices=("keqn", "smagorinsky", "none"))
-    ap.add_argument("--convection-form", default="skew", choices=("skew", "conservative"))
+    ap.add_argument("--convection-form", default="conservative", choices=("skew", "conservative"),
+                    help="conservative: no net x-momentum source; skew (the solver's default) removes "
+                         "-1/2 <div(w) u_x>, measured comparable to the driving force here")
     ap.add_argument("--save-state", default=None, help="npz of the final state (to continue a run)")
     ap.add_argument("--load-state", default=None, help="start from a --save-state file (same mesh)")
     ap.add_argument("--previous", nargs="*", default=(),
@@ -759,6 +762,8 @@ def main(argv=None) -> int:
     ap.add_argument("--png", default=None)
     ap.add_argument("--samples", default=None, help="npz of the samples (default next to the JSON)")
     args = ap.parse_args(argv)
+    args.quadrature = args.quadrature or None
+    args.rtol = args.rtol or None
     if args.quick:
         for k, v in dict(nx=4, ny=6, nz=3, t_end=0.3, dt=0.01, sample_every=5, print_every=2,
                          max_wall=60.0, probe_grid=(3, 3, 3)).items():

@@ -548,7 +548,8 @@ class ColumnFluid:
         return out
 
     def _filtered_u(self, loc) -> np.ndarray:
-        """u (P1 interpolant) smoothed by the Averager's filter, at the grains (grain_velocity = "filtered")."""
+        """u (its P1 interpolant) smoothed by the Averager's filter, at the grains (grain_velocity =
+        "filtered")."""
         f, avg = self._u_filtered, self._averager
         f.interpolate(self.solver.u)
         if avg is not None and avg.params.bandwidth > 0:

@@ -413,7 +413,8 @@ _COLUMN_METADATA: dict[str, dict[str, Any]] = {
         "range": str(COLUMN_GRAIN_VELOCITIES),
     },
     "drag_c3_omega": {
-        "doc": "k-omega drag damping: coefficient of the omega sink (0: none; 0.2 is Hsu et al.'s C3eps = 1.2)",
+        "doc": "k-omega drag damping: coefficient of the omega sink (0: none; 0.2 is Hsu et al.'s "
+        "C3eps = 1.2)",
         "units": "1",
         "range": "[0, inf)",
     },

@@ -1,4 +1,4 @@
-"""UFL forms of the RANS closures of the 1DV column: k-omega (Wilcox 2006) and mixing length (van Driest).
+"""UFL forms of the RANS closures of the 1DV column: k-omega (Wilcox 2006), mixing length (van Driest / bed).
 
 Pure UFL (no PETSc, no assembly). Coordinates: y vertical (the interval's only coordinate), bed at y = 0;
 u is the horizontal velocity u_x(y, t), so the only mean strain is du/dy and 2 S_ij S_ij = (du/dy)^2.

@@ -46,14 +46,14 @@ class ColumnConfig:
     ks: float = 0.0                  #: Nikuradse roughness [m]; 0: smooth wall, omega_w = 6 nu/(beta0 y1^2)
     kappa: float = 0.41              #: von Karman constant (mixing length) [-]
     a_plus: float = 26.0             #: van Driest damping constant A+ [-]
-    lm_max: Optional[float] = None   #: cap of the mixing length [m]; None: no cap
+    lm_max: Optional[float] = None   #: cap of the mixing length [m] (either variant); None: no cap
     #: mixing-length closure: "van-driest" (smooth wall at y = 0: l = kappa y (1 - exp(-y+/A+))) or
     #: "bed-integral" (a mobile bed inside the column, Drake & Calantoni 2001: l = kappa int_0^y
     #: (1 - eps_s/eps_s_max) dy', the integrand clipped to [0, 1], eps_s = 1 - eps_f from the coupling;
     #: zero in the packed bed, kappa (y - y_bed) well above it; no van Driest damping)
     mixing_length: str = "van-driest"
     #: bed-integral mixing length: the packed-bed solid fraction eps_s_max [-] at which l stops growing;
-    #: None: the largest eps_s of the column at each step
+    #: None (from Python only: a scene gives a number): the largest eps_s of the column at each step
     eps_s_max: Optional[float] = 0.6
     #: k-omega with grains: the drag sink of the fluid turbulence (Hsu, Jenkins & Liu 2004), in the
     #: eps_f-weighted equations - 2 beta (1 - t_mf) k / rho in k and - c3_omega 2 beta (1 - t_mf) omega / rho

@@ -20,8 +20,10 @@ def ramp_bed(y, y0=0.002, y1=0.006, packed=0.6):
 
 
 def ramp_bed_length(y, y0=0.002, y1=0.006):
-    """kappa int_0^y (1 - eps_s/0.6) of ramp_bed: 0, kappa (y - y0)^2 / (2 (y1 - y0)), kappa (y - (y0+y1)/2)."""
-    return KAPPA * np.where(y < y0, 0.0, np.where(y < y1, (y - y0) ** 2 / (2 * (y1 - y0)), y - 0.5 * (y0 + y1)))
+    """kappa int_0^y (1 - eps_s/0.6) of ramp_bed: 0, kappa (y - y0)^2 / (2 (y1 - y0)), kappa (y - (y0 +
+    y1)/2) below y0, on the ramp, above it."""
+    ramp = (y - y0) ** 2 / (2 * (y1 - y0))
+    return KAPPA * np.where(y < y0, 0.0, np.where(y < y1, ramp, y - 0.5 * (y0 + y1)))
 
 
 def test_bed_integral_of_a_ramp_equals_its_analytic_integral():
@@ -94,9 +96,10 @@ def test_clear_water_mixing_length_is_kappa_y():
     for _ in range(30):
         solver.step()
     y_c, nu_t = solver.profile("nu_t")
+    import ufl
     cells = np.arange(solver.config.n_cells, dtype=np.int32)
-    dudy = fem.Expression(solver.u.dx(0), np.array([[0.5]])).eval(cells).reshape(-1)
-    mid = 0.5 * (solver.mesh.geometry.x[solver.mesh.geometry.dofmap.array.reshape(-1, 2), 0]).sum(axis=1)
+    at_mid = lambda e: fem.Expression(e, np.array([[0.5]])).eval(cells).reshape(-1)  # noqa: E731
+    dudy, mid = at_mid(solver.u.dx(0)), at_mid(ufl.SpatialCoordinate(solver.mesh)[0])
     order = np.argsort(mid)
     np.testing.assert_allclose(nu_t, (KAPPA * mid[order]) ** 2 * np.abs(dudy[order]), rtol=1e-10, atol=1e-18)
     assert nu_t.max() > 1e-5          # a turbulent Stokes layer, not a laminar one
@@ -111,6 +114,8 @@ def test_mixing_length_options_are_validated():
         ColumnConfig(drag_t_mf=1.0)
     with pytest.raises(ValueError, match=r"ColumnConfig\.drag_c3_omega = "):
         ColumnConfig(drag_c3_omega=-0.1)
+    with pytest.raises(ValueError, match=r"ColumnConfig\.grain_velocity = "):
+        ColumnConfig(grain_velocity="centre")
     with pytest.raises(ValueError, match="implicit_drag"):
         ColumnSolver(ColumnConfig(closure="k-omega", drag_damping=True))
 
@@ -173,17 +178,46 @@ def test_drag_damping_of_omega_follows_its_ode():
 U1, U2, T = 1.06, 0.22, 5.0
 
 
+SMALL_AREA = "domain.hi=[0.004780460228890102, 0.075, 0.00276]"  # sheetflow-mini on a quarter: 720 grains
+
+
 @pytest.fixture(scope="module")
-def mini_crest(tmp_path_factory):
-    """sheetflow-mini as shipped ([fluid.column]: k-omega with drag damping, grains see the filtered u)
-    on a quarter of its area (720 grains), t = 0 ... 1.5 s = 0.3 T through the onshore crest."""
+def bed_cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("beds")
+
+
+@pytest.mark.parametrize("grain_velocity", ["point", "filtered"])
+def test_filtered_grain_velocity_balances_the_implicit_drag(bed_cache, tmp_path, grain_velocity):
+    # the first 0.3 s of the quarter mini: the fluid's implicit drag loss A int beta (u - U_s) dy against
+    # the grains' gain sum K_p (u_p - v_p); with u sampled at the grain centres the shear layer at the bed
+    # top (u from ~0 to ~0.2 m/s over the filter width) makes them differ by a factor ~3
+    from fesed.coupled_run import build_simulation
+    from fesed.scene import Scene
+    from fesed.sheetflow_run import SheetFlowRun
+
+    scene = Scene.from_toml("sheetflow-mini", overrides=[
+        SMALL_AREA, f'particles.bed.cache="{bed_cache}"', f'fluid.column.grain_velocity="{grain_velocity}"'])
+    sim = build_simulation(scene, SheetFlowRun(scene, tmp_path).particles())
+    sim.run(until=0.3)
+    fluid, grains = sim.implicit_drag_exchange[:, 0]
+    assert fluid < -5.0 * sim.fluid.area                        # [N]: > 5 Pa of bed shear
+    if grain_velocity == "filtered":
+        assert abs(fluid + grains) < 0.1 * abs(fluid)
+    else:
+        assert abs(fluid + grains) > 0.3 * abs(fluid)           # the known imbalance of "point"
+
+
+@pytest.fixture(scope="module")
+def mini_crest(tmp_path_factory, bed_cache):
+    """sheetflow-mini as shipped ([fluid.column]: the bed-integral mixing length capped at 2.7 mm, grains
+    seeing the filtered u) on a quarter of its area (720 grains), t = 0 ... 1.5 s = 0.3 T through the
+    onshore crest."""
     from fesed.cli import main
 
     out = tmp_path_factory.mktemp("bed_closure") / "mini"
-    cache = tmp_path_factory.mktemp("beds")
     args = ["run", "sheetflow-mini", "--out", str(out)]
-    for o in ("run.progress=false", "domain.hi=[0.004780460228890102, 0.075, 0.00276]",
-              f'particles.bed.cache="{cache}"', "run.t_end=1.5", "run.output_every=0.75",
+    for o in ("run.progress=false", SMALL_AREA, f'particles.bed.cache="{bed_cache}"', "run.t_end=1.5",
+              "run.output_every=0.75",
               "output.particles=false", "output.plots=false"):
         args += ["--set", o]
     assert main(args) == 0
@@ -193,7 +227,8 @@ def mini_crest(tmp_path_factory):
 def test_sheetflow_default_keeps_the_free_stream_and_moves_the_bed(mini_crest):
     s = mini_crest
     col = s["scene"]["fluid"]["column"]
-    assert col["closure"] == "k-omega" and col["drag_damping"] and col["grain_velocity"] == "filtered"
+    assert col["closure"] == "mixing-length" and col["mixing_length"] == "bed-integral"
+    assert col["grain_velocity"] == "filtered"
     h = s["sheetflow_history"]
     t, u_top, u12, vx = (np.array(h[k]) for k in ("t", "u_top", "u_eq12", "top_vx"))
     w = 2.0 * math.pi / T

@@ -75,7 +75,8 @@ def test_small_cases_have_the_table1_grains_and_bed_depth(case):
         assert getattr(small.contact, key) == getattr(full.contact, key)
     assert small.dem.dt == full.dem.dt == 2e-6
     assert small.fluid.forcing == full.fluid.forcing
-    assert small.fluid.mode == "column" and small.fluid.column.closure == "k-omega"
+    assert small.fluid.mode == "column" and small.fluid.column.closure == "mixing-length"
+    assert small.fluid.column.mixing_length == "bed-integral"
     assert small.coupling.implicit_drag and small.fluid.column.H == 0.075
 
 

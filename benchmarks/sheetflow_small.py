@@ -58,7 +58,7 @@ def record(summary: dict, wall: float, args) -> dict:
     stepping = float(timers.get("stepping", 0.0))
     net = tr.get("net_rate")
     measured, sedifoam = MEASURED.get(min(MEASURED, key=lambda k: abs(k - d)))
-    per_period = [1e6 * float(v) for v in tr.get("per_period", []) or []]
+    per_period = [1e6 * float(v["rate"] if isinstance(v, dict) else v) for v in tr.get("per_period") or []]
     net_mm = None if net is None else 1e6 * float(net)
     return {
         "benchmark": "sheetflow_small",
@@ -100,10 +100,18 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=None, help="run folder (default: a temporary one)")
     ap.add_argument("--set", action="append", default=[], help="extra scene overrides key=value")
     ap.add_argument("--json", type=Path, default=None, help="write the record here too")
+    ap.add_argument("--from-run", type=Path, default=None,
+                    help="analyse this finished run folder instead of running (wall_s: its summary's wall time)")
     args = ap.parse_args()
-    out = args.out or Path(tempfile.mkdtemp(prefix="fesed-sheetflow-"))
-    wall = run_scene(args.scene, out, args.periods, args.spin_up, args.period, args.set)
-    summary = json.loads((out / "summary.json").read_text())
+    if args.from_run:
+        out = args.from_run
+        summary = json.loads((out / "summary.json").read_text())
+        wall = float(summary["wall_time_s"])
+        args.spin_up = int(summary["transport"].get("spin_up_periods", args.spin_up))
+    else:
+        out = args.out or Path(tempfile.mkdtemp(prefix="fesed-sheetflow-"))
+        wall = run_scene(args.scene, out, args.periods, args.spin_up, args.period, args.set)
+        summary = json.loads((out / "summary.json").read_text())
     rec = record(summary, wall, args)
     rec["run_dir"] = str(out)
     text = json.dumps(rec, indent=1)

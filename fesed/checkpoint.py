@@ -396,3 +396,15 @@ def preserve_previous_outputs(run_dir: Path, k: int) -> list[str]:
             shutil.copy2(src, dst)
             kept.append(new)
     return kept
+
+
+def start_checkpointing(run, ckpt, restart) -> None:
+    """The checkpoint attributes every run loop (DEM, fluid, coupled) keeps, then ``run.restore(restart)``
+    when resuming. With checkpoints, Ctrl-C stops at the end of the current chunk (run_control), which is
+    then saved (``defer_interrupt``)."""
+    run.ckpt = ckpt
+    run.defer_interrupt, run.stop_requested, run._consistent = ckpt is not None, False, True
+    run.resumed = restart is not None
+    run._wall_before = restart.meta.get("wall_time_s", 0.0) if restart else 0.0
+    if restart is not None:
+        run.restore(restart)

@@ -41,7 +41,6 @@ added). Every rank runs the same loop and calls the same collectives; the progre
 from __future__ import annotations
 
 import math
-import platform
 import time
 import warnings
 from pathlib import Path
@@ -50,7 +49,8 @@ import numpy as np
 
 from fesed import __version__, parallel, stability
 from fesed.active_terms import active_terms
-from fesed.checkpoint import Checkpointer, Restart, instability_advice, random_state, set_random_state
+from fesed.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
+                              start_checkpointing)
 from fesed.dem_scene import (_timed, blow_up_report, build_dem, find_blow_up, mpi_summary, prepare_out_dir,
                              write_snapshot)
 from fesed.progress import Progress
@@ -58,7 +58,7 @@ from fesed.run_control import execute
 from fesed.scene import Scene
 from fesed.scene_checks import derive, fluid_config
 from fesed.sheetflow_run import SheetFlowRun, is_sheetflow
-from fesed.summary import write_summary
+from fesed.summary import platform_info, write_summary
 from fesed.vtk_output import ParticleSeries
 
 SETTLING_PLOT, BED_PLOT = "settling.png", "bed.png"
@@ -184,13 +184,9 @@ class CoupledRun:
         self.plot, self.plot_warnings = None, []
         enabled = progress and scene.run.progress and parallel.is_root(self.comm)
         self.bar = Progress(self.nsteps * self.dt_f, label=scene.name, enabled=enabled)
-        self.ckpt = (Checkpointer(out_dir, checkpoint_every, self.dt_f, "coupled", scene, restart,
-                                  comm=self.comm) if checkpoint_every else None)
-        self.defer_interrupt, self.stop_requested, self._consistent = self.ckpt is not None, False, True
-        self.resumed, self._chunk_start, self._t0 = restart is not None, 0, self.sim.t
-        self._wall_before = restart.meta.get("wall_time_s", 0.0) if restart else 0.0
-        if restart is not None:
-            self.restore(restart)
+        self._chunk_start, self._t0 = 0, self.sim.t
+        start_checkpointing(self, Checkpointer(out_dir, checkpoint_every, self.dt_f, "coupled", scene, restart,
+                                               comm=self.comm) if checkpoint_every else None, restart)
 
     # ---- checkpoints -----------------------------------------------------------------------------------
     def checkpoint_state(self) -> dict:
@@ -431,8 +427,7 @@ class CoupledRun:
             },
             "measurements": measurements,
             "profiles": self.profiles,
-            "platform": {"python": platform.python_version(), "numpy": np.__version__,
-                         "machine": platform.machine()},
+            "platform": platform_info(),
             "scene": scene.to_dict(),
         }
         if self.ckpt is not None:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import importlib
 import math
-import platform
 import time
 import warnings
 from contextlib import contextmanager
@@ -20,12 +19,13 @@ import numpy as np
 
 from fesed import __version__, parallel
 from fesed.active_terms import active_terms
-from fesed.checkpoint import Checkpointer, Restart, instability_advice, random_state, set_random_state
+from fesed.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
+                              start_checkpointing)
 from fesed.progress import Progress
 from fesed.run_control import execute
 from fesed.scene import Scene
 from fesed.scene_checks import contact_time, derive, effective_gravity
-from fesed.summary import write_summary
+from fesed.summary import platform_info, write_summary
 from fesed.vtk_output import ParticleSeries
 
 
@@ -379,14 +379,8 @@ class DemRun:
             self.derived.nsteps * scene.dem.dt, label=scene.name,
             enabled=progress and scene.run.progress and parallel.is_root(self.comm),
         )
-        self.ckpt = (Checkpointer(out_dir, checkpoint_every, scene.dem.dt, "dem", scene, restart)
-                     if checkpoint_every else None)
-        # with checkpoints, Ctrl-C stops at the end of the current chunk (run_control), which is then saved
-        self.defer_interrupt, self.stop_requested, self._consistent = self.ckpt is not None, False, True
-        self.resumed = restart is not None
-        self._wall_before = restart.meta.get("wall_time_s", 0.0) if restart else 0.0
-        if restart is not None:
-            self.restore(restart)
+        start_checkpointing(self, Checkpointer(out_dir, checkpoint_every, scene.dem.dt, "dem", scene, restart)
+                            if checkpoint_every else None, restart)
 
     # ---- checkpoints -----------------------------------------------------------------------------------
     def checkpoint_state(self) -> dict:
@@ -514,11 +508,7 @@ class DemRun:
                 "last": entries[-1][1] if entries else None,
             },
             "measurements": measurements,
-            "platform": {
-                "python": platform.python_version(),
-                "numpy": np.__version__,
-                "machine": platform.machine(),
-            },
+            "platform": platform_info(),
             "scene": scene.to_dict(),
         }
         if self.ckpt is not None:

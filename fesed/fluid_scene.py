@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import os
-import platform
 import time
 from pathlib import Path
 
@@ -25,12 +24,13 @@ import numpy as np
 
 from fesed import __version__
 from fesed.active_terms import active_terms
-from fesed.checkpoint import Checkpointer, Restart, instability_advice, random_state, set_random_state
+from fesed.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
+                              start_checkpointing)
 from fesed.progress import Progress
 from fesed.run_control import execute
 from fesed.scene import Scene
 from fesed.scene_checks import FluidDerived, derive_fluid, format_active
-from fesed.summary import format_checkpoints, write_summary
+from fesed.summary import format_checkpoints, platform_info, write_summary
 
 PLOT_NAME = "profiles.png"
 MKM_FILE = Path("mkm_channel_retau180") / "DNS_channel_Retau_180.d"
@@ -298,13 +298,8 @@ class FluidRun:
         if checkpoint_every and self.derived.mode != "column":
             raise ValueError("checkpoint_every: checkpoints are written for the 1DV column only, not yet for "
                              f"fluid.mode = {self.derived.mode!r}")
-        self.ckpt = (Checkpointer(out_dir, checkpoint_every, self.derived.dt, "fluid", scene, restart)
-                     if checkpoint_every else None)
-        self.defer_interrupt, self.stop_requested, self._consistent = self.ckpt is not None, False, True
-        self.resumed = restart is not None
-        self._wall_before = restart.meta.get("wall_time_s", 0.0) if restart else 0.0
-        if restart is not None:
-            self.restore(restart)
+        start_checkpointing(self, Checkpointer(out_dir, checkpoint_every, self.derived.dt, "fluid", scene,
+                                               restart) if checkpoint_every else None, restart)
 
     def checkpoint_state(self) -> dict:
         """The solver's state, the profiles so far, counters and timers (fesed.checkpoint)."""
@@ -425,11 +420,7 @@ class FluidRun:
             "profiles": profiles,
             "measurements": measurements,
             "facts": d.facts,
-            "platform": {
-                "python": platform.python_version(),
-                "numpy": np.__version__,
-                "machine": platform.machine(),
-            },
+            "platform": platform_info(),
             "scene": scene.to_dict(),
         }
         if self.ckpt is not None:

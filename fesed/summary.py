@@ -30,6 +30,13 @@ def jsonable(obj: Any) -> Any:
     return obj
 
 
+def platform_info() -> dict:
+    """The ``platform`` entry of every summary.json."""
+    import platform
+
+    return {"python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine()}
+
+
 def write_summary(path: str | Path, summary: dict) -> None:
     """Write ``summary`` as indented JSON, via a temporary file so a reader never sees half of it."""
     path = Path(path)

@@ -23,6 +23,7 @@ from fesed import progress
 from fesed.checkpoint import (CHECKPOINT_DIR, complete_checkpoints, latest_checkpoint, read_checkpoint,
                               write_checkpoint)
 from fesed.cli import main
+from state_tree import flat
 
 SMALL_BED = ["bed-settle", "--set", "particles.lattice.counts=[10,8,5]", "--set", "run.output_every=0.005",
              "--set", "run.t_end=0.02"]
@@ -51,17 +52,6 @@ def interrupt_at(monkeypatch, call: int) -> None:
             os.kill(os.getpid(), signal.SIGINT)
 
     monkeypatch.setattr(progress.Progress, "update", update)
-
-
-def flat(tree, prefix=""):
-    if isinstance(tree, dict):
-        for k, v in tree.items():
-            yield from flat(v, f"{prefix}.{k}")
-    elif isinstance(tree, (list, tuple)):
-        for i, v in enumerate(tree):
-            yield from flat(v, f"{prefix}[{i}]")
-    else:
-        yield prefix, tree
 
 
 def differences(dir_a: Path, dir_b: Path, skip=()) -> list[str]:

@@ -18,20 +18,10 @@ import pytest
 from fesed import progress
 from fesed.checkpoint import latest_checkpoint, read_checkpoint
 from fesed.cli import main
+from state_tree import flat
 
 SMALL_AREA = "domain.hi=[0.004780460228890102, 0.075, 0.00276]"  # sheetflow-mini on a quarter: 720 grains
 NOT_COMPARED = ("timers", "timings", "seconds", "assemblies", "rng")
-
-
-def flat(tree, prefix=""):
-    if isinstance(tree, dict):
-        for k, v in tree.items():
-            yield from flat(v, f"{prefix}.{k}")
-    elif isinstance(tree, (list, tuple)):
-        for i, v in enumerate(tree):
-            yield from flat(v, f"{prefix}[{i}]")
-    else:
-        yield prefix, tree
 
 
 def differences(dir_a, dir_b) -> list[str]:

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from fesed.checkpoint import latest_checkpoint, read_checkpoint
+from state_tree import flat
 
 SMALL_BED = ["bed-settle", "--set", "particles.lattice.counts=[10,8,5]", "--set", "run.output_every=0.004",
              "--set", "run.t_end=0.012", "--checkpoint-every", "0.002"]
@@ -31,17 +32,6 @@ FLUIDIZED = ["fluidized-bed", "--set", "run.t_end=0.03", "--set", "run.output_ev
 SMALL_AREA = "domain.hi=[0.004780460228890102, 0.075, 0.00276]"  # sheetflow-mini on a quarter: 720 grains
 # wall-clock timers, factorisation counts (a restart refactorises once) and NumPy's global random state
 NOT_COMPARED = ("timers", "timings", "seconds", "assemblies", "rng")
-
-
-def flat(tree, prefix=""):
-    if isinstance(tree, dict):
-        for k, v in tree.items():
-            yield from flat(v, f"{prefix}.{k}")
-    elif isinstance(tree, (list, tuple)):
-        for i, v in enumerate(tree):
-            yield from flat(v, f"{prefix}[{i}]")
-    else:
-        yield prefix, tree
 
 
 def differences(dir_a: Path, dir_b: Path, skip=()) -> tuple[list[str], int]:

@@ -40,7 +40,7 @@ def active_terms(scene: Scene) -> dict:
         ct, body = scene.contact, scene.body
         tangential = ct.friction > 0.0 or ct.wall_friction > 0.0
         out.update(
-            particles=population(scene.particles).n,
+            particles=population(scene.particles, scene.domain).n,
             gravity=list(body.gravity) if any(body.gravity) else None,
             rotation=tangential,
             friction=tangential,

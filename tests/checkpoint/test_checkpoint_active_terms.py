@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from fesed.active_terms import active_terms
+from fesed.active_terms import active_terms, format_active_terms
 from fesed.cli import main
 from fesed.scene import load_scene
 
@@ -125,3 +125,10 @@ def test_coupled_list_matches_the_simulation_it_builds():
     assert active["averaging"]["steps"] == sim.averager.params.steps
     assert active["friction"] is sim.dem.tangential is False
     assert active["particles"] == sim.dem.n == 1
+
+
+def test_sheetflow_bed_counts_its_grains():
+    # The bed's count follows from the box (rows x columns x depth): 24 x 10 x 15 = 3600 for case 2 small.
+    active = active_terms(load_scene("sheetflow-case2-small"))
+    assert active["particles"] == 3600
+    assert "particles  3600; rotation on" in format_active_terms(active)

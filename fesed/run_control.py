@@ -8,11 +8,20 @@ import threading
 from contextlib import contextmanager
 
 
+# Signals that ask a checkpointing run to stop at its next consistent point: Ctrl-C; SIGTERM, which
+# batch schedulers send before a kill (SLURM's KillWait, 30 s by default) and which Open MPI's mpirun
+# sends every rank on Ctrl-C (then SIGKILL 1 s later, odls_base_sigkill_timeout: too soon for a
+# checkpoint); SIGUSR1, which mpirun forwards to every rank: `kill -USR1 <mpirun pid>` stops an MPI run
+# with a final checkpoint.
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGUSR1") if hasattr(signal, name))
+
+
 @contextmanager
 def deferred_interrupt(run):
-    """While inside: the first Ctrl-C (SIGINT) only sets ``run.stop_requested``, so the loop stops at the
-    end of its current chunk with a consistent state to checkpoint; a second one interrupts at once.
-    Outside the main thread (where no signal handler can be set) nothing changes."""
+    """While inside: the first stop signal (Ctrl-C, SIGTERM, SIGUSR1; :data:`STOP_SIGNALS`) only sets
+    ``run.stop_requested``, so the loop stops at the end of its current chunk with a consistent state to
+    checkpoint; a second one interrupts at once. Outside the main thread (where no signal handler can be
+    set) nothing changes."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -21,14 +30,16 @@ def deferred_interrupt(run):
         if run.stop_requested:
             raise KeyboardInterrupt
         run.stop_requested = True
-        print("\nfesed: interrupt: stopping at the end of this chunk and writing a checkpoint "
-              "(Ctrl-C again to stop at once, without one)", file=sys.stderr, flush=True)
+        name = signal.Signals(signum).name
+        print(f"\nfesed: {name}: stopping at the end of this chunk and writing a checkpoint "
+              f"(Ctrl-C again to stop at once, without one)", file=sys.stderr, flush=True)
 
-    previous = signal.signal(signal.SIGINT, handler)
+    previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 def execute(run) -> dict:

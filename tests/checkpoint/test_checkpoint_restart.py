@@ -42,14 +42,15 @@ def run(argv, capsys=None) -> int:
     return rc
 
 
-def interrupt_at(monkeypatch, call: int) -> None:
-    """Send a real SIGINT to this process at the ``call``-th progress update (one per chunk or step)."""
+def interrupt_at(monkeypatch, call: int, sig: int = signal.SIGINT) -> None:
+    """Send a real ``sig`` (Ctrl-C's SIGINT unless told) to this process at the ``call``-th progress update
+    (one per chunk or step)."""
     count = {"n": 0}
 
     def update(self, t):
         count["n"] += 1
         if count["n"] == call:
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), sig)
 
     monkeypatch.setattr(progress.Progress, "update", update)
 
@@ -152,9 +153,9 @@ def test_fluidized_bed_interrupted_and_restarted_is_bit_identical(tmp_path, monk
     assert run([*FLUIDIZED, "--out", str(plain)], capsys) == 0
     assert run([*FLUIDIZED, *ckpt, "--out", str(full)], capsys) == 0
     with monkeypatch.context() as m:
-        interrupt_at(m, 23)
+        interrupt_at(m, 23, signal.SIGTERM)  # as a batch scheduler stops a job at its time limit
         assert run([*FLUIDIZED, *ckpt, "--out", str(cut)]) == 130
-    capsys.readouterr()
+    assert "fesed: SIGTERM: stopping at the end of this chunk and writing a checkpoint" in capsys.readouterr().err
     t_cut = summary(cut)["time_reached"]
     assert 0.002 < t_cut < 0.01
     assert run(["--restart", str(cut)], capsys) == 0

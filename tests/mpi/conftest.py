@@ -77,15 +77,16 @@ def _children(pid: int) -> list[int]:
 
 @pytest.fixture(scope="session")
 def mpirun_interrupted():
-    """run(nranks, args, ready, timeout) -> CompletedProcess: `mpirun -n nranks --oversubscribe args`, and
-    once ``ready()`` is true (e.g. the run has written a checkpoint) a SIGINT to every rank (mpirun itself
-    would end the job at once; the ranks stop at the same chunk, fesed.parallel.any_rank). Fails if the
-    command ends before that."""
+    """run(nranks, args, ready, timeout, via_mpirun) -> CompletedProcess: `mpirun -n nranks --oversubscribe
+    args`, and once ``ready()`` is true (e.g. the run has written a checkpoint) a SIGINT to every rank, or
+    with ``via_mpirun`` a SIGUSR1 to mpirun, which forwards it to every rank (a Ctrl-C to mpirun would kill
+    the ranks 1 s after its SIGTERM); the ranks stop at the same chunk (fesed.parallel.any_rank). Fails if
+    the command ends before that."""
     exe = shutil.which("mpirun")
     if exe is None:
         pytest.skip("mpirun not found (openmpi-bin)")
 
-    def run(nranks: int, args: list[str], ready, timeout: float = 180.0):
+    def run(nranks: int, args: list[str], ready, timeout: float = 180.0, via_mpirun: bool = False):
         cmd = [exe, "-n", str(nranks), "--oversubscribe", *args]
         proc = subprocess.Popen(cmd, cwd=REPO, env=mpi_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True)
@@ -97,8 +98,11 @@ def mpirun_interrupted():
                 time.sleep(0.02)
             ranks = _children(proc.pid)
             assert len(ranks) == nranks, ranks
-            for pid in ranks:
-                os.kill(pid, signal.SIGINT)
+            if via_mpirun:
+                os.kill(proc.pid, signal.SIGUSR1)
+            else:
+                for pid in ranks:
+                    os.kill(pid, signal.SIGINT)
             out, err = proc.communicate(timeout=timeout)
         finally:
             if proc.poll() is None:

@@ -8,8 +8,9 @@ rank 0, and the replicated parts (column, run records, the sheet-flow recorder) 
 each rank takes its part back, so the lists are rebuilt at the same steps and every sum is taken in the
 same order: the final checkpoints of the interrupted-and-restarted run and of the uninterrupted 2-rank run
 are compared array by array with np.array_equal (as tests/checkpoint does for serial runs), and so are the
-last snapshot, the measurements and the sheet-flow files. Interrupting: a SIGINT to both ranks once the
-first checkpoint is on disk (a Ctrl-C to mpirun would end the job at once); the ranks agree on the chunk to
+last snapshot, the measurements and the sheet-flow files. Interrupting: once the first checkpoint is on disk, a
+SIGUSR1 to mpirun, which forwards it to both ranks (the DEM bed), or a SIGINT to both ranks (the others; a
+Ctrl-C to mpirun would kill the ranks 1 s after its SIGTERM); the ranks agree on the chunk to
 stop at (fesed.parallel.any_rank), write the final checkpoint and exit 130. Another rank count is refused
 before anything is written.
 """
@@ -66,9 +67,10 @@ def fesed_args(fesed_exe, *args, out=None):
     return [fesed_exe, "run", *args, "--no-progress"] + (["--out", str(out)] if out else [])
 
 
-def interrupt_and_restart(mpirun, mpirun_interrupted, fesed_exe, argv, cut: Path, t_end: float):
+def interrupt_and_restart(mpirun, mpirun_interrupted, fesed_exe, argv, cut: Path, t_end: float,
+                          via_mpirun: bool = False):
     proc = mpirun_interrupted(2, fesed_args(fesed_exe, *argv, out=cut),
-                              ready=lambda: latest_checkpoint(cut) is not None)
+                              ready=lambda: latest_checkpoint(cut) is not None, via_mpirun=via_mpirun)
     assert proc.returncode != 0, "the run was not interrupted"
     s = summary(cut)
     assert s["status"] == "interrupted" and 0 < s["time_reached"] < t_end, (s["status"], s["time_reached"])
@@ -84,7 +86,8 @@ def test_dem_bed_interrupted_on_two_ranks_restarts_bit_for_bit(mpirun, mpirun_in
                                                                 tmp_path):
     full, cut = tmp_path / "full", tmp_path / "cut"
     mpirun(2, fesed_args(fesed_exe, *SMALL_BED, out=full))
-    interrupt_and_restart(mpirun, mpirun_interrupted, fesed_exe, SMALL_BED, cut, 0.012)
+    # `kill -USR1 <mpirun pid>`, the way to stop an MPI run with a final checkpoint
+    interrupt_and_restart(mpirun, mpirun_interrupted, fesed_exe, SMALL_BED, cut, 0.012, via_mpirun=True)
     diff, arrays = differences(full, cut)
     assert diff == [] and arrays >= 2 * 20  # every array of both ranks' engines
     state = read_checkpoint(latest_checkpoint(cut)).state["engine"]

@@ -34,6 +34,7 @@ from fesed.scene_checks import _fluid_dt, derive, derive_fluid, fluid_config
 from fesed.schema import (Interval, SceneError, choices_text, conditional_text, default_text, is_table_array,
                           out_of_range, type_text)
 from fesed import parallel
+from fesed.run_control import abort_all
 from fesed.summary import format_check, format_summary
 
 EXIT_OK, EXIT_INVALID, EXIT_BLOW_UP, EXIT_INTERRUPTED = 0, 2, 3, 130
@@ -98,7 +99,7 @@ def _run_dt(scene) -> float:
 
 def checkpoint_interval(text: str | None, scene) -> float | None:
     """``--checkpoint-every`` as seconds of simulated time (None: no checkpoints); SceneError if it is not a
-    finite number of at least one time step, or the scene's fluid mode has no checkpoints."""
+    finite number of at least one time step, or the run cannot checkpoint (the VANS channel under mpirun)."""
     if text is None:
         return None
     try:
@@ -110,9 +111,12 @@ def checkpoint_interval(text: str | None, scene) -> float | None:
     if not math.isfinite(every) or every < dt * (1 - 1e-9):
         raise SceneError(out_of_range("--checkpoint-every", every, Interval(dt), "s",
                                       "at least one time step of the run"))
-    if scene.fluid is not None and scene.fluid.mode != "column":
-        raise SceneError(f"--checkpoint-every = {text}: checkpoints are written for DEM runs and the 1DV "
-                         f"column, not yet for fluid.mode = {scene.fluid.mode!r}")
+    comm = parallel.world()
+    if scene.fluid is not None and scene.fluid.mode == "channel" and comm is not None:
+        raise SceneError(f"--checkpoint-every = {text}: checkpoints of the VANS channel (fluid.mode = "
+                         f"'channel') are written and read in serial runs only, this run has "
+                         f"{comm.Get_size()} MPI ranks (DEM runs and the 1DV column checkpoint under "
+                         f"mpirun); run it without mpirun")
     return every
 
 
@@ -359,7 +363,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--checkpoint-every", metavar="T", default=None,
         help="write a checkpoint (the complete state, atomically) every T seconds of simulated time, at the "
-        "end and on Ctrl-C, into OUT/checkpoints/ (DEM runs and the 1DV column)",
+        "end and on Ctrl-C, into OUT/checkpoints/ (DEM, fluid and coupled runs; the VANS channel in serial "
+        "runs)",
     )
     run.add_argument(
         "--restart", metavar="DIR", default=None,
@@ -402,10 +407,7 @@ def main(argv: list[str] | None = None) -> int:
         if comm is None:
             raise
         # one rank failed: the others may wait in a collective forever; stop them all
-        import traceback
-
-        traceback.print_exc(file=sys.__stderr__)
-        comm.Abort(1)
+        abort_all(comm, sys.exc_info()[1])
         raise
 
 

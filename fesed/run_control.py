@@ -64,7 +64,24 @@ def _execute(run) -> dict:
     except KeyboardInterrupt:
         run.status = "interrupted"
     except Exception as e:
+        comm = getattr(run, "comm", None)
+        if comm is not None and comm.Get_size() > 1:
+            # one rank failed while the others wait in the step's collectives: a summary would need them
+            # (gathers), so stop every rank now with this rank's traceback; the last checkpoint stays
+            abort_all(comm, e)
         run.status, run.error = "error", f"{type(e).__name__}: {e}"
         run.finish()
         raise
     return run.finish()
+
+
+def abort_all(comm, error: BaseException) -> None:
+    """Print ``error``'s traceback from this rank (stderr, even where the rank's output is silenced) and end
+    every rank of ``comm`` with exit status 1 (MPI_Abort)."""
+    import traceback
+
+    print(f"fesed: error on MPI rank {comm.Get_rank()} of {comm.Get_size()}; stopping all ranks",
+          file=sys.__stderr__, flush=True)
+    traceback.print_exception(error, file=sys.__stderr__)
+    sys.__stderr__.flush()
+    comm.Abort(1)

@@ -10,6 +10,17 @@ builds the run from its ``scene.toml`` and loads that state, so the neighbour li
 same steps and every sum is taken in the same order: a serial run interrupted and restarted ends, bit
 for bit, where the uninterrupted run ends (tests/checkpoint).
 
+The VANS channel (``fluid.mode = "channel"``, fluid-only and coupled;
+:meth:`fesed.fluid.VANSSolver.get_state`) stores the local values (``x.array``) of every Function a step
+reads: u, u^n, u^(n-1), p, p^n, the tentative velocity and the pressure increment (the KSPs' nonzero
+initial guesses), eps_f and its two levels, the coupling's eps_s U_s, F_fp and implicit-drag fields, k_sgs
+and its levels, the coupled scheme's w; the time, step counters, BDF order and weights. Restarted, every
+matrix (and preconditioner) is assembled once more from those coefficients: the same values as the run's
+lagged ones, since a matrix is reassembled only when a coefficient it depends on changes. The layer
+profiles so far are in the state; the fields are appended to the run's ``fluid.xdmf`` (or, where it holds
+outputs after the checkpoint, go to ``fluid.restart-<k>.xdmf``). Serial runs only: under mpirun the
+channel's checkpoints are refused.
+
 On disk, in the run's folder::
 
     checkpoints/ckpt-000007/meta.json    time, step, scene, the state's tree (JSON: floats exact)
@@ -26,9 +37,10 @@ renamed to ``ckpt-000008``, and only then is ``ckpt-000007`` removed; a crash at
 last complete checkpoint (a ``.partial`` folder is never read and is cleared by the next write).
 
 A restart may change only what leaves the physics alone (:data:`RESTART_KEYS`: the end time, the output
-interval and switches, threads, the blow-up bound) and the time steps (``dem.dt``, ``fluid.column.dt``;
-the checkpoint's time must be a multiple of the new step; a changed fluid step restarts BDF2 at order
-1), which is how a run that blew up goes on with a smaller step from its last good checkpoint.
+interval and switches, threads, the blow-up bound) and the time steps (``dem.dt``, ``fluid.column.dt``,
+``fluid.channel.dt``; the checkpoint's time must be a multiple of the new step; a changed fluid step
+restarts BDF2 at order 1), which is how a run that blew up goes on with a smaller step from its last good
+checkpoint.
 """
 
 from __future__ import annotations
@@ -65,7 +77,7 @@ RESTART_KEYS = (
     "output.fields",
     "output.plots",
 )
-STEP_KEYS = ("dem.dt", "fluid.column.dt")
+STEP_KEYS = ("dem.dt", "fluid.column.dt", "fluid.channel.dt")
 
 
 class CheckpointError(RuntimeError):
@@ -377,9 +389,10 @@ def check_restart(restart: Restart, scene, ranks: int = 1) -> list[str]:
                 errs.append(f"{key} = {fmt(dt)} s: the checkpoint time t = {fmt(t_ck)} s is not a multiple "
                             f"of it; choose a step that divides {fmt(t_ck)} s (e.g. half the old "
                             f"{fmt(float(old[key]))} s)")
-    if scene.kind == "fluid" or scene.kind == "coupled":
-        if scene.fluid.mode != "column":
-            errs.append(f"fluid.mode = {scene.fluid.mode!r}: checkpoints are written for the 1DV column only")
+    if scene.kind in ("fluid", "coupled") and scene.fluid.mode == "channel" and max(saved, ranks) > 1:
+        errs.append(f"fluid.mode = 'channel': checkpoints of the VANS channel are written and read in serial "
+                    f"runs only (the checkpoint has {saved} MPI rank(s), this run {ranks}); restart it with "
+                    f"fesed run --restart {restart.run_dir} (without mpirun)")
     if meta.get("kind") != scene.kind:
         errs.append(f"the checkpoint is of a {meta.get('kind')} run, the scene {scene.kind}")
     return errs

@@ -214,6 +214,7 @@ class CoupledRun:
         set_random_state(state["rng"])
 
     def _checkpoint(self) -> None:
+        self.timers.setdefault("checkpoint", 0.0)  # (in every checkpoint's timers, the first one's too)
         with _timed(self.timers, "checkpoint"):
             wall = self._wall_before + time.perf_counter() - self._wall0
             self.ckpt.write(self.checkpoint_state(), self.step, self.sim.t, wall)

@@ -613,6 +613,14 @@ class ChannelFluid:
     def t(self) -> float:
         return self.solver.t
 
+    def get_state(self) -> dict:
+        """The VANS solver's state (``VANSSolver.get_state``); this object's own source fields are rewritten
+        by every step before the solver reads them, so they are not part of it."""
+        return {"solver": self.solver.get_state()}
+
+    def set_state(self, state: dict) -> None:
+        self.solver.set_state(state["solver"])
+
     def make_averager(self, params: AveragingParams) -> Averager:
         """The Averager on P1 of the channel mesh, periodic as the fluid."""
         V = compat.lagrange_space(self.domain.mesh, 1)

@@ -3,7 +3,9 @@
 The loop: write the resolved scene, build the solver (``fesed.fluid.channel.VANSChannel`` for
 ``fluid.mode = "channel"``, ``fesed.column.ColumnSolver`` for ``"column"``), sample at t0, step to
 ``run.t_end`` sampling every ``run.output_every`` (horizontally averaged profiles always; the XDMF fields in
-channel mode), then write ``summary.json`` and ``profiles.png``.
+channel mode), then write ``summary.json`` and ``profiles.png``. With checkpoints (fesed.checkpoint) the
+state of either backend (``get_state``: the solver's, the profiles so far, for the channel the fields file
+and its outputs) is written at the chosen steps and a restart goes on from it.
 
 ``summary.json`` holds ``profiles``: ``y`` (m, cell-centre heights), ``t`` (s, output times), ``ux`` (m/s,
 one row per output time; channel: layer averages, column: values at the cell centres) and, for a laminar
@@ -62,20 +64,72 @@ class _SolverRun:
 
 
 class _ChannelRun(_SolverRun):
-    """The VANS channel: layer-averaged profiles, XDMF fields in ``out_dir`` (when ``fields``)."""
+    """The VANS channel: layer-averaged profiles, XDMF fields in ``out_dir`` (when ``fields``).
 
-    def __init__(self, cfg, out_dir: Path, fields: bool):
+    Restarted (``restart``, fesed.checkpoint), the fields go on in the file the checkpointed run wrote,
+    appended, when it holds exactly the outputs until the checkpoint; otherwise (it is missing, or holds later
+    outputs: a restart from an older checkpoint) in a new ``fluid.restart-<k>.xdmf``, named in ``notes``."""
+
+    def __init__(self, cfg, out_dir: Path, fields: bool, restart: Restart | None = None):
         from fesed.fluid.channel import VANSChannel
         from fesed.fluid.linear import FluidSolveError
+        from fesed.fluid.output import XDMFOutput
 
         self.errors = (FluidSolveError,)
-        self.channel = VANSChannel(cfg, output_dir=out_dir if fields else None)
+        self.channel = VANSChannel(cfg)
         self.solver = self.channel.solver
-        self.files = ["fluid.xdmf", "fluid.h5"] if fields else []
+        self.files: list[str] = []
+        self.field_times: list[float] = []  # the outputs in files[0]
+        self.notes: list[str] = []
+        if fields:
+            name, append = "fluid", False
+            if restart is not None:
+                name, append = self._continued_fields(out_dir, restart)
+            self.files = [f"{name}.xdmf", f"{name}.h5"]
+            self.channel.output = XDMFOutput(out_dir / self.files[0], self.solver, append=append)
         self.edges = np.asarray(self.channel.averager.edges)
+
+    def _continued_fields(self, out_dir: Path, restart: Restart) -> tuple[str, bool]:
+        """(file stem, append) of the fields after a restart (class docstring)."""
+        from fesed.fluid.output import written_times
+
+        state = restart.state["backend"]
+        stem = (state.get("fields_file") or "fluid.xdmf").rsplit(".", 1)[0]
+        saved = [float(t) for t in state.get("field_times", [])]
+        held = written_times(out_dir / f"{stem}.xdmf")
+        if held is None and not saved and not (out_dir / f"{stem}.xdmf").exists():
+            return stem, False  # the checkpointed run wrote no fields: a new file
+        if held is not None and len(held) == len(saved) and np.allclose(held, saved, rtol=1e-12, atol=0.0):
+            self.field_times = saved
+            return stem, bool(saved)
+        k = len(restart.meta.get("restarts", [])) + 1
+        new = f"fluid.restart-{k}"
+        why = ("is missing" if held is None else f"holds {len(held)} outputs, the checkpoint at t = "
+               f"{restart.meta['time']:.6g} s counts {len(saved)}"
+               + (" (a restart from an older checkpoint)" if len(held) > len(saved) else ""))
+        self.notes.append(f"{stem}.xdmf {why}: the fields from t = {restart.meta['time']:.6g} s on are in "
+                          f"{new}.xdmf")
+        return new, False
 
     def sample(self) -> None:
         self.channel.sample()
+        if self.files:
+            self.field_times.append(float(self.solver.t))
+
+    def get_state(self) -> dict:
+        rec = self.channel.recorder
+        return {"solver": self.solver.get_state(), "times": list(rec.t),
+                "rows": {n: list(r) for n, r in rec.rows.items()},
+                "fields_file": self.files[0] if self.files else None, "field_times": list(self.field_times)}
+
+    def set_state(self, state: dict) -> None:
+        self.solver.set_state(state["solver"])
+        rec = self.channel.recorder
+        if set(state["rows"]) != set(rec.rows):
+            raise ValueError(f"channel profiles {sorted(state['rows'])} in the checkpoint, "
+                             f"{sorted(rec.rows)} in this run; restart with the same scene")
+        rec.t = [float(t) for t in state["times"]]
+        rec.rows = {n: [np.asarray(r) for r in rows] for n, rows in state["rows"].items()}
 
     def profiles(self) -> dict:
         return dict(self.channel.profiles)
@@ -163,6 +217,17 @@ class _ColumnRun(_SolverRun):
 
     def close(self) -> None:
         pass
+
+
+def channel_checkpoints_serial() -> None:
+    """ValueError under MPI: the VANS channel's checkpoints hold the serial run's local arrays."""
+    from fesed import parallel
+
+    comm = parallel.world()
+    if comm is not None:
+        raise ValueError(f"checkpoints of the VANS channel (fluid.mode = 'channel') are written and read in "
+                         f"serial runs only, this one has {comm.Get_size()} MPI ranks (the 1DV column and "
+                         f"DEM runs checkpoint under mpirun); run it without mpirun")
 
 
 # ------------------------------------------------------------------------------------------ references
@@ -267,7 +332,8 @@ def run_fluid_scene(scene: Scene, out_dir: str | Path, progress: bool = True, *,
     ``summary["status"]``: "ok", "solver-failure" (FluidSolveError / ColumnSolverError: ``failure``
     names step, time and sub-solve; the outputs written so far stay), "interrupted" (Ctrl-C) or "error"
     (anything else; re-raised once the summary is written). The caller checks ``out_dir``.
-    ``checkpoint_every`` [s] and ``restart``: as :func:`fesed.dem_scene.run_dem_scene` (column mode).
+    ``checkpoint_every`` [s] and ``restart``: as :func:`fesed.dem_scene.run_dem_scene` (column and channel
+    modes; the channel in serial runs).
     """
     return execute(FluidRun(scene, Path(out_dir), progress=progress, checkpoint_every=checkpoint_every,
                             restart=restart))
@@ -287,17 +353,17 @@ class FluidRun:
         self.step, self.status, self.failure, self.error = 0, "ok", None, None
         self.warnings = list(self.derived.warnings)
         t0 = time.perf_counter()
+        if self.derived.mode == "channel" and (checkpoint_every or restart is not None):
+            channel_checkpoints_serial()
         prepare_out_dir(out_dir, scene)
         cfg = self.derived.config
         if self.derived.mode == "channel":
-            self.backend = _ChannelRun(cfg, out_dir, scene.output.fields)
+            self.backend = _ChannelRun(cfg, out_dir, scene.output.fields, restart)
+            self.warnings += self.backend.notes
         else:
             self.backend = _ColumnRun(cfg)
         self.timers["setup"] = time.perf_counter() - t0
         self.bar = Progress(scene.run.t_end, label=scene.name, enabled=progress and scene.run.progress)
-        if checkpoint_every and self.derived.mode != "column":
-            raise ValueError("checkpoint_every: checkpoints are written for the 1DV column only, not yet for "
-                             f"fluid.mode = {self.derived.mode!r}")
         start_checkpointing(self, Checkpointer(out_dir, checkpoint_every, self.derived.dt, "fluid", scene,
                                                restart) if checkpoint_every else None, restart)
 
@@ -316,6 +382,7 @@ class FluidRun:
         set_random_state(state["rng"])
 
     def _checkpoint(self) -> None:
+        self.timers.setdefault("checkpoint", 0.0)  # (in every checkpoint's timers, the first one's too)
         t0 = time.perf_counter()
         wall = self._wall_before + t0 - self._wall0
         self.ckpt.write(self.checkpoint_state(), self.step, self.backend.t, wall)

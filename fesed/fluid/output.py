@@ -2,10 +2,13 @@
 
 XDMF stores fields at the mesh nodes, so each field is interpolated onto the first-order Lagrange space of
 the mesh (P1 / Q1) before it is written; one file ``fluid.xdmf`` (+ ``fluid.h5``) holds all time steps.
+A restarted run (fesed.checkpoint) appends to the file its checkpointed run wrote (``append=True``: the mesh
+is already in it); :func:`written_times` reads the times a file holds.
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from dolfinx import fem
@@ -16,15 +19,16 @@ from fesed import dolfinx_compat as compat
 class XDMFOutput:
     """Write ``solver.fields()`` at chosen times; collective. Use as a context manager or call close()."""
 
-    def __init__(self, path: str | Path, solver):
+    def __init__(self, path: str | Path, solver, *, append: bool = False):
         self.path = Path(path)
         if solver.comm.rank == 0:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         solver.comm.barrier()
-        self.solver = solver
+        self.solver, self._append = solver, append
         msh = solver.domain.mesh
-        self._file = compat.xdmf_file(solver.comm, str(self.path), "w")
-        self._file.write_mesh(msh)
+        self._file = compat.xdmf_file(solver.comm, str(self.path), "a" if append else "w")
+        if not append:
+            self._file.write_mesh(msh)
         self._out = {}
         for name, f in solver.fields().items():
             shape = "vector" if len(f.ufl_shape) == 1 else "scalar"
@@ -40,9 +44,36 @@ class XDMFOutput:
 
     def close(self) -> None:
         self._file.close()
+        if self._append and self.solver.comm.rank == 0:  # DOLFINx drops the DOCTYPE when it appends
+            text = self.path.read_text()
+            head = '<?xml version="1.0"?>\n'
+            if text.startswith(head) and _DOCTYPE not in text:
+                self.path.write_text(head + _DOCTYPE + "\n" + text[len(head):])
+        self.solver.comm.barrier()
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.close()
+
+
+_DOCTYPE = '<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>'
+_TIME = re.compile(r'<Time Value="([^"]+)"')
+
+
+def written_times(path: str | Path) -> list[float] | None:
+    """The output times of the first field series in the XDMF file ``path`` [s]; None where the file or
+    its HDF5 part is missing or unreadable."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+        if not path.with_suffix(".h5").is_file():
+            return None
+    except OSError:
+        return None
+    start = text.find('GridType="Collection"')
+    if start < 0:
+        return []
+    end = text.find('GridType="Collection"', start + 1)
+    return [float(v) for v in _TIME.findall(text[start: end if end > 0 else len(text)])]

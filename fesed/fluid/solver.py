@@ -4,7 +4,9 @@ space, pressure-velocity coupling by incremental pressure correction or monolith
 Forms are built once (``fesed.forms.vans``, ``fesed.forms.sgs``) and compiled once; a matrix is
 reassembled only when a coefficient it depends on changed (the BDF weights after the first step, eps_f when
 the caller changed it, the advecting velocity and eddy viscosity every step); KSPs and preconditioners are
-reused. Every method that touches fields is collective.
+reused. Every method that touches fields is collective. :meth:`VANSSolver.get_state` and
+:meth:`~VANSSolver.set_state` save and restore everything a step reads (a checkpoint, serial runs), so that
+a restored solver steps on bit for bit as the one that was saved.
 
 Typical use (the coupling writes eps_f, eps_s U_s and F_fp before each step)::
 
@@ -231,7 +233,77 @@ class VANSSolver:
                 self.eps_nm1.interpolate(eps_f_prev)
                 self.eps_nm1.x.scatter_forward()
         self.t, self.step_count = float(t0), 0
-        self._t0 = float(t0)
+        self._t0, self._n0 = float(t0), 0
+
+    # Functions whose values a step reads (levels, unknowns that are the KSPs' initial guesses, the caller's
+    # coefficients); get_state stores those present. From the configuration instead: Delta (the cell sizes)
+    # and the diagnostics' scratch (_u_cell).
+    _STATE_FUNCTIONS = ("u", "u_n", "u_nm1", "u_tilde", "p", "p_n", "phi", "eps_f", "eps_n", "eps_nm1",
+                        "particle_flux", "force", "drag_coefficient", "drag_source", "k_sgs", "k_n", "k_nm1")
+
+    def _state_functions(self) -> dict[str, fem.Function]:
+        out = {name: getattr(self, name, None) for name in self._STATE_FUNCTIONS}
+        out.update({f"scheme.{k}": v for k, v in vars(self.scheme).items() if isinstance(v, fem.Function)})
+        return {k: f for k, f in out.items() if isinstance(f, fem.Function)}
+
+    def get_state(self) -> dict:
+        """Copies of everything the next step reads, for :meth:`set_state` (a checkpoint, fesed.checkpoint):
+        the local values (owned and ghost, ``x.array``) of the velocity and pressure levels, u_tilde and
+        phi (the KSPs' nonzero initial guesses), eps_f and its levels, the coupling's fields, k_sgs and its
+        levels, the coupled scheme's w; the time, step counters, BDF order and weights; timings. Serial
+        only: under MPI the arrays would be this rank's part (ValueError)."""
+        if self.comm.Get_size() > 1:
+            raise ValueError("VANSSolver.get_state: checkpoints of the VANS solver are written in serial "
+                             f"runs only (this one has {self.comm.Get_size()} MPI ranks)")
+        return {
+            "functions": {k: f.x.array.copy() for k, f in self._state_functions().items()},
+            "t": self.t, "step_count": self.step_count, "t0": self._t0, "n0": self._n0,
+            "order_next": self._order_next, "dt": float(self.config.dt),
+            "bdf": [float(c.value) for c in self._bdf], "ext": float(self._ext.value),
+            "timings": dict(self.timings),
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Continue from :meth:`get_state` of a solver built from the same configuration (the time step
+        may differ: the next step then starts BDF2 again at order 1 from the state at t). Every matrix is
+        assembled again at the next step from the restored coefficients (the same values, so the same
+        matrices and preconditioners as in the run that wrote the state: matrices are reassembled only
+        when a coefficient they depend on changes)."""
+        if self.comm.Get_size() > 1:
+            raise ValueError("VANSSolver.set_state: checkpoints of the VANS solver are read in serial runs "
+                             "only")
+        funcs, saved = self._state_functions(), state["functions"]
+        if set(funcs) != set(saved):
+            raise ValueError(f"VANSSolver.set_state: the state holds the fields {sorted(saved)}, this solver "
+                             f"{sorted(funcs)}; build it from the same configuration")
+        for name, f in funcs.items():
+            if f.x.array.shape != saved[name].shape:
+                raise ValueError(f"VANSSolver.set_state: {name} has {saved[name].shape[0]} values, this "
+                                 f"solver {f.x.array.shape[0]}; build it from the same configuration")
+            f.x.array[:] = saved[name]
+        self.t, self.step_count = float(state["t"]), int(state["step_count"])
+        self._t0, self._n0 = float(state["t0"]), int(state["n0"])
+        self._order_next = int(state["order_next"])
+        for c, v in zip(self._bdf, state["bdf"]):
+            c.value = v
+        self._ext.value = state["ext"]
+        self.timings.update(state.get("timings", {}))
+        # every matrix is assembled at the next step (assembled = False); so the change flags start afresh
+        self._eps_at_assembly = self._beta_at_assembly = None
+        self._changed = {"bdf": True, "eps": True, "always": True}
+        for sub in self._subsolves():
+            sub.assembled = False
+        if float(state["dt"]) != float(self.config.dt):  # a new step: BDF1 from the state at t
+            self._t0, self._n0, self._order_next = self.t, self.step_count, 1
+            self.u_nm1.x.array[:] = self.u_n.x.array
+            if self.eps_f is not None:
+                self.eps_nm1.x.array[:] = self.eps_n.x.array
+            if self.k_sgs is not None:
+                self.k_nm1.x.array[:] = self.k_n.x.array
+
+    def _subsolves(self) -> list[LinearSubSolve]:
+        subs = [v for v in vars(self.scheme).values() if isinstance(v, LinearSubSolve)]
+        return subs + ([self.sgs_solve] if self.k_sgs is not None else [])
 
     def _prepare(self, t_new: float) -> None:
         """BDF weights of this step, body force at t_new, which matrix coefficients changed."""
@@ -268,7 +340,7 @@ class VANSSolver:
     def step(self) -> None:
         """Advance one time step dt; raises FluidSolveError (naming the sub-solve) on failure."""
         n = self.step_count + 1
-        t_new = self._t0 + n * self.config.dt
+        t_new = self._t0 + (n - self._n0) * self.config.dt
         self._prepare(t_new)
         self.scheme.step(n, t_new)
         if self.k_sgs is not None:

@@ -23,12 +23,18 @@ from dolfinx import fem
 
 from fesed import dolfinx_compat as compat
 
+# ksp_max_it: these systems converge in tens of iterations (mass-dominated momentum, AMG pressure); a
+# sub-solve that has not converged in 1000 is failing, and PETSc's default of 10000 took minutes per
+# failure on the 3D channel before the run could stop and report it.
 DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
-    "momentum": {"ksp_type": "gmres", "pc_type": "bjacobi", "sub_pc_type": "ilu", "ksp_rtol": 1e-8},
-    "pressure": {"ksp_type": "cg", "pc_type": "hypre", "pc_hypre_type": "boomeramg", "ksp_rtol": 1e-8},
-    "correction": {"ksp_type": "cg", "pc_type": "jacobi", "ksp_rtol": 1e-8},
-    "pressure_update": {"ksp_type": "cg", "pc_type": "jacobi", "ksp_rtol": 1e-8},
-    "sgs": {"ksp_type": "gmres", "pc_type": "bjacobi", "sub_pc_type": "ilu", "ksp_rtol": 1e-8},
+    "momentum": {"ksp_type": "gmres", "pc_type": "bjacobi", "sub_pc_type": "ilu", "ksp_rtol": 1e-8,
+                 "ksp_max_it": 1000},
+    "pressure": {"ksp_type": "cg", "pc_type": "hypre", "pc_hypre_type": "boomeramg", "ksp_rtol": 1e-8,
+                 "ksp_max_it": 1000},
+    "correction": {"ksp_type": "cg", "pc_type": "jacobi", "ksp_rtol": 1e-8, "ksp_max_it": 1000},
+    "pressure_update": {"ksp_type": "cg", "pc_type": "jacobi", "ksp_rtol": 1e-8, "ksp_max_it": 1000},
+    "sgs": {"ksp_type": "gmres", "pc_type": "bjacobi", "sub_pc_type": "ilu", "ksp_rtol": 1e-8,
+            "ksp_max_it": 1000},
     "coupled": {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"},
 }
 

@@ -156,16 +156,23 @@ class DistributedDEM(DEM):
     """The DEM of one x slab of the box on each rank of ``comm`` (module docstring).
 
     Arguments as :class:`~fesed.dem.engine.DEM`, with the global particle arrays on every rank, plus comm
-    (an mpi4py communicator of two or more ranks) and balance_tol (relative load imbalance above which the
-    cuts move at a rebuild). Owned-particle views (x, v, ids, ...) are this rank's; ``n_global`` is the
+    (an mpi4py communicator of two or more ranks), balance_tol (relative load imbalance above which the
+    cuts move at a rebuild) and cuts (the P - 1 interior slab bounds [m], fixed: no rebalancing; e.g. a
+    fluid mesh partitioned in the same slabs, fesed.coupled_run). Owned-particle views (x, v, ids, ...) are this rank's; ``n_global`` is the
     total count; ``cuts`` the slab bounds (P + 1,) [m].
     """
 
     def __init__(self, x, radius, density, lo, hi, periodic=(False, False, False), *, comm, balance_tol=0.10,
-                 **kwargs):
+                 cuts=None, **kwargs):
         self.comm = comm
         self.rank, self.size = comm.Get_rank(), comm.Get_size()
         self.balance_tol = float(balance_tol)
+        # cuts: the P - 1 interior slab bounds [m], fixed (no rebalancing), e.g. those of a fluid mesh
+        # partitioned in the same slabs; None: particle quantiles, rebalanced
+        self.fixed_cuts = None if cuts is None else np.array(cuts, dtype=np.float64).reshape(-1)
+        if self.fixed_cuts is not None and self.fixed_cuts.size != self.size - 1:
+            raise ValueError(f"DistributedDEM: cuts needs {self.size - 1} interior slab bounds, got "
+                             f"{self.fixed_cuts.size}")
         self._partitioned = False
         self._reqs = []
         self._stray = 0
@@ -244,7 +251,13 @@ class DistributedDEM(DEM):
         return c
 
     def _initial_cuts(self, xs: np.ndarray) -> np.ndarray:
-        """Quantile cuts of the (global) x coordinates."""
+        """Quantile cuts of the (global) x coordinates (the fixed cuts where given)."""
+        if self.fixed_cuts is not None:
+            c = self._limit_widths(self.fixed_cuts)
+            if not np.array_equal(c, self.fixed_cuts):
+                raise ValueError(f"DistributedDEM: the slabs of the cuts {self.fixed_cuts.tolist()} are "
+                                 f"narrower than 2 d_max + skin = {self.cutoff:g} m")
+            return c
         s = np.sort(xs)
         p, n = self.size, s.size
         c = np.empty(p - 1)
@@ -383,7 +396,8 @@ class DistributedDEM(DEM):
             raise OwnershipError(f"DEM decomposition: {sums[0]} particles owned over {self.size} ranks "
                                  f"(expected {self.n_global}), id checksum {'ok' if ids_ok else 'changed'}, "
                                  f"{sums[3]} particle(s) moved beyond a neighbouring slab in one rebuild")
-        if rebalance and peaks[0] > (1.0 + self.balance_tol) * self.n_global / self.size:
+        if (rebalance and self.fixed_cuts is None
+                and peaks[0] > (1.0 + self.balance_tol) * self.n_global / self.size):
             self._rebalance(self.n_global, -peaks[2], peaks[1])
         return bool(sums[4])
 

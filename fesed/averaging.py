@@ -43,9 +43,13 @@ Usage, per coupling step (build the Averager once; the Location is the one the i
     transfer(res.source, fluid.force)
     warnings.capped_dofs += res.n_capped
 
-MPI: collective-safe (each rank deposits the particles located in its owned cells, ghost rows are summed,
-reductions by allreduce); checked by hand with a TreeLocator under mpirun -n 2 and 3 (fields equal the
-serial ones to round-off), the test suite is serial like that of ``fesed.locate``.
+MPI: collective-safe. Replicated particles (every rank passes all of them): each rank deposits those located
+in its owned cells; distributed particles (``Averager.distributed_particles``: each particle on one rank
+only, the coupled channel with the slab-decomposed DEM): each rank deposits its own particles in any local
+cell, owned or ghost. Either way the ghost rows are summed into their owners, reductions are allreduced;
+tested under mpirun -n 2 with the coupled channel (tests/mpi/test_mpi_channel.py: fields equal the serial
+ones to solver tolerance). A mesh replicated on every rank with distributed particles (the 1DV column):
+``particle_comm``.
 """
 from __future__ import annotations
 
@@ -215,6 +219,10 @@ class Averager:
         # a communicator over which the deposits are summed when every rank holds the whole (replicated)
         # mesh and its own particles: the MPI-parallel DEM with the 1DV column (set by the coupling)
         self.particle_comm = None
+        # each particle on one rank only, in a local (owned or ghost) cell of the distributed mesh: deposits
+        # from ghost cells too (set by the coupling for the slab-partitioned channel)
+        self.distributed_particles = False
+        self.n_local_cells = compat.num_local_cells(V.mesh)
         self._build_operators()
         names = ("eps_s", "eps_f", "eps_s_U_s", "U_s", "f_p_density", "F_fp")
         self.eps_s, self.eps_f, self.flux, self.U_s, self.force, self.source = (
@@ -286,12 +294,13 @@ class Averager:
         cells = np.ascontiguousarray(loc.cells, dtype=np.int32)
         b = np.zeros((self.n_local, w.shape[1]))
         sd = self.space
+        ncells = self.n_local_cells if self.distributed_particles else self.n_owned_cells
         if self.params.deposit == "basis":
-            deposit_basis(cells, np.ascontiguousarray(loc.X), w, self.n_owned_cells, sd.tensor, sd.F, sd.P1d,
+            deposit_basis(cells, np.ascontiguousarray(loc.X), w, ncells, sd.tensor, sd.F, sd.P1d,
                           sd.E, sd.C, sd.dofs, b)
         else:
-            deposit_cell(cells, w, self.n_owned_cells, self._cell_w, sd.dofs, b)
-        inside = (cells >= 0) & (cells < self.n_owned_cells)
+            deposit_cell(cells, w, ncells, self._cell_w, sd.dofs, b)
+        inside = (cells >= 0) & (cells < ncells)
         totals = self.comm.allreduce(np.ascontiguousarray(w[inside].T).sum(axis=1), op=MPI.SUM)  # pairwise
         if self.particle_comm is not None:  # replicated mesh: every rank adds the other ranks' particles
             self.particle_comm.Allreduce(MPI.IN_PLACE, b, op=MPI.SUM)

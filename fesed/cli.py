@@ -151,6 +151,12 @@ def _prepare_restart(args: argparse.Namespace):
     return scene, run_dir, restart, every
 
 
+def _is_sheetflow(scene) -> bool:
+    from fesed.sheetflow_run import is_sheetflow
+
+    return is_sheetflow(scene)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Validate, choose the output folder (or read the checkpoint to restart from), then run and
     summarise."""
@@ -168,13 +174,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     args.ck = {"checkpoint_every": every, "restart": restart}
     print("fesed: " + format_active_terms(active_terms(scene)), flush=True)
     comm = parallel.world()
-    if comm is not None and scene.kind == "coupled" and scene.fluid.mode != "column":
-        # (DEM-only scenes: slab-decomposed DEM; fluid-only scenes: DOLFINx's mesh; coupled 1DV column: the
-        # column on every rank, the DEM in slabs)
-        return _error(f"scene {scene.name!r} (coupled, fluid.mode = {scene.fluid.mode!r}): the coupled "
-                      f"channel does not run on several MPI ranks yet (its DOLFINx-distributed mesh with the "
-                      f"slab-decomposed DEM); run it without mpirun (coupled 1DV column scenes, DEM-only and "
-                      f"fluid-only scenes run under mpirun)")
+    # (under mpirun: DEM-only scenes: slab-decomposed DEM; fluid-only scenes: DOLFINx's mesh; coupled 1DV
+    # column: the column on every rank, the DEM in slabs; coupled channel: mesh and DEM in the same x slabs;
+    # checkpoints of the channel under mpirun are refused by checkpoint_interval, restarts here)
+    channel = scene.kind == "coupled" and scene.fluid is not None and scene.fluid.mode == "channel"
+    if comm is not None and channel and _is_sheetflow(scene):
+        return _error(f"scene {scene.name!r}: the sheet-flow recorder of the coupled channel (fesed."
+                      f"sheetflow_output, its horizontal means over the local dofs) does not run on several "
+                      f"MPI ranks yet; run it without mpirun (coupled channel scenes without "
+                      f"[particles.bed], and the sheet flow in the 1DV column, run under mpirun)")
+    if comm is not None and restart is not None and channel:
+        return _error(f"--restart {args.restart}: checkpoints of the VANS channel (fluid.mode = 'channel') "
+                      f"are written and read in serial runs only, this run has {comm.Get_size()} MPI ranks; "
+                      f"restart it without mpirun")
     if restart is not None:
         kept = parallel.on_root(comm, preserve_previous_outputs, out_dir,
                                 len(restart.meta.get("restarts", [])) + 1)

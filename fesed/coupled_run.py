@@ -28,9 +28,11 @@ velocity, column top velocity and eq. 12) and the recorder's ``transport``, ``sh
 the fluidized-bed measurement and ``bed.png`` are left out. ``run.t_end`` is an absolute time (a column
 with ``t0`` > 0 runs from t0 to t_end).
 
-MPI (``mpirun -n P fesed run SCENE``, the 1DV column; the channel is refused by the CLI): the DEM in slabs
-(``fesed.dem.decomposition``), the column on every rank (``fesed.coupling``), so everything computed from
-the fluid is the same on every rank; rank 0 creates the folder and writes scene.toml, snapshots (grains
+MPI (``mpirun -n P fesed run SCENE``): the DEM in slabs (``fesed.dem.decomposition``); the 1DV column on
+every rank (``fesed.coupling``), so everything computed from the fluid is the same on every rank; the VANS
+channel's mesh partitioned in the same x slabs (cut at cell faces, the DEM's cuts fixed to the mesh's,
+:func:`build_simulation`), its profiles averaged over the ranks' owned dofs (checkpoints of the channel
+under MPI are refused by the CLI); rank 0 creates the folder and writes scene.toml, snapshots (grains
 gathered and sorted by id: one series), plots, summary.json (with the ``mpi`` block of DEM-only runs) and
 checkpoints (fesed.checkpoint). Per-grain records are global: grain 0's settling speed from the rank
 that owns it (by id), the bed top a max, the counts ``n_global``, the buoyant weight, mean vertical and
@@ -96,14 +98,28 @@ def build_simulation(scene: Scene, particles: dict | None = None, comm=None):
     """The ``CoupledSimulation`` of a coupled scene: 1DV column (``ColumnFluid``) or VANS channel
     (``ChannelFluid``, as :func:`fesed.coupled_scene.channel_simulation` builds it). ``particles``: the
     initial particle arrays (as :func:`fesed.dem_scene.initial_particles`; None: the scene's). ``comm``: an
-    mpi4py communicator of several ranks for a slab-decomposed DEM (the 1DV column only; fesed.coupling)."""
+    mpi4py communicator of several ranks for a slab-decomposed DEM (fesed.coupling): with the channel, its
+    mesh is partitioned in x slabs of whole cell columns (ghost columns as wide as the DEM skin,
+    ``fesed.fluid.mesh.x_slab_partition``) and the DEM gets the same cuts, fixed."""
     from fesed.coupling import ChannelFluid, ColumnFluid, CoupledSimulation
 
     cfg = fluid_config(scene.fluid)
+    dom = scene.domain
+    engine = None
+    if scene.fluid.mode != "column":
+        from fesed.fluid import VANSChannel
+        from fesed.fluid.mesh import x_slab_partition
+
+        with x_slab_partition(ghost_width=scene.dem.skin):
+            channel = VANSChannel(cfg, comm=comm if comm is not None else _world(), eps_f=True,
+                                  particle_flux=True, force=True)
+        cuts = channel.domain.x_cuts
+        if comm is not None and comm.Get_size() > 1:
+            engine = _FixedSlabEngine(comm, cuts[1:-1])
+            comm = None  # (the engine carries it)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="DEM time step")
-        dem = build_dem(scene, particles=particles, comm=comm)
-    dom = scene.domain
+        dem = build_dem(scene, engine=engine, particles=particles, comm=comm)
     if scene.fluid.mode == "column":
         from fesed.column import ColumnSolver
 
@@ -111,28 +127,76 @@ def build_simulation(scene: Scene, particles: dict | None = None, comm=None):
         fluid = ColumnFluid(ColumnSolver(cfg, implicit_drag=scene.coupling.implicit_drag), area,
                             q=scene.coupling.inflow)
     else:
-        from fesed.fluid import VANSChannel
-
-        channel = VANSChannel(cfg, eps_f=True, particle_flux=True, force=True)
         depth = None if cfg.depth is not None else dom.hi[2] - dom.lo[2]
         fluid = ChannelFluid(channel.solver, body_force=cfg.f_x if cfg.forcing is not None else None,
                              depth=depth)
     return CoupledSimulation(fluid, dem, coupling_config(scene))
 
 
+def _world():
+    from mpi4py import MPI
+
+    return MPI.COMM_WORLD
+
+
+class _FixedSlabEngine:
+    """``fesed.dem`` for :func:`fesed.dem_scene.build_dem`, its ``DEM`` the ``DistributedDEM`` over comm with
+    the fixed slab cuts of the channel mesh (no rebalancing)."""
+
+    def __init__(self, comm, cuts):
+        import importlib
+        from functools import partial
+
+        self._module = importlib.import_module("fesed.dem")
+        dist = importlib.import_module("fesed.dem.decomposition").DistributedDEM
+        self.DEM = partial(dist, comm=comm, cuts=np.asarray(cuts, dtype=float))
+
+    def __getattr__(self, name):
+        return getattr(self._module, name)
+
+
 def _profile(func) -> tuple[np.ndarray, np.ndarray]:
     """(y, values) of a scalar field, or of the x component of a vector one, averaged over the dofs at
-    each height (1DV: one dof per height; channel: the horizontal average over the dofs at a height)."""
-    coords = func.function_space.tabulate_dof_coordinates()
-    bs = func.function_space.dofmap.index_map_bs
+    each height (1DV: one dof per height; channel: the horizontal average over the dofs at a height). On a
+    distributed mesh over every rank's owned dofs (collective; the same on every rank)."""
+    V = func.function_space
+    comm = V.mesh.comm
+    coords = V.tabulate_dof_coordinates()
+    bs = V.dofmap.index_map_bs
     values = np.asarray(func.x.array).reshape(-1, bs)[:, 0]
     y = np.round(coords[:, 1] if coords[:, 1].any() else coords[:, 0], 12)
-    heights, inverse = np.unique(y, return_inverse=True)
-    return heights, np.bincount(inverse, weights=values) / np.bincount(inverse)
+    if comm.Get_size() == 1:
+        heights, inverse = np.unique(y, return_inverse=True)
+        return heights, np.bincount(inverse, weights=values) / np.bincount(inverse)
+    from mpi4py import MPI
+
+    owned = V.dofmap.index_map.size_local
+    y, values = y[:owned], values[:owned]
+    is_2d = comm.allreduce(bool(coords[:, 1].any()), op=MPI.LOR)
+    if not is_2d:  # (a rank whose dofs all lie at y = 0 took the x coordinates)
+        y = np.round(coords[:owned, 0], 12)
+    heights = np.unique(np.concatenate(comm.allgather(np.unique(y))))
+    inverse = np.searchsorted(heights, y)
+    sums = np.bincount(inverse, weights=values, minlength=len(heights))
+    counts = np.bincount(inverse, minlength=len(heights)).astype(float)
+    sums, counts = comm.allreduce(sums, op=MPI.SUM), comm.allreduce(counts, op=MPI.SUM)
+    return heights, sums / counts
 
 
 def _fluid_velocity(fluid):
     return fluid.solver.u
+
+
+def _fluid_nonfinite(fluid):
+    """stability.fluid_nonfinite of the fluid velocity; on a distributed mesh collective: the report of the
+    lowest rank that has one, on every rank (the 1DV column is the same on every rank)."""
+    u = _fluid_velocity(fluid)
+    bad = stability.fluid_nonfinite(u)
+    comm = u.function_space.mesh.comm
+    if comm.Get_size() == 1:
+        return bad
+    found = [b for b in comm.allgather(bad) if b is not None]
+    return found[0] if found else None
 
 def run_coupled_scene(scene: Scene, out_dir: str | Path, progress: bool = True, *,
                       checkpoint_every: float | None = None, restart: Restart | None = None) -> dict:
@@ -246,7 +310,7 @@ class CoupledRun:
             self.step = target
             with _timed(self.timers, "checks"):
                 bad = find_blow_up(sim.dem, self.scene.dem.max_speed)
-                fluid_bad = None if bad is not None else stability.fluid_nonfinite(_fluid_velocity(sim.fluid))
+                fluid_bad = None if bad is not None else _fluid_nonfinite(sim.fluid)
                 bad = bad or (fluid_bad and fluid_bad.at(self.step, sim.t).blow_up_dict())
             if bad is not None:
                 self._record_blow_up(bad)

@@ -65,8 +65,19 @@ added-mass history) travels with migrating grains (``DistributedDEM.carried``); 
 transit, implicit drag on the grains, grains outside) are allreduced. Every rank calls :meth:`step`
 (collective). A checkpoint (:meth:`CoupledSimulation.get_state`, collective) gathers each rank's per-grain
 state and the DEM's per-rank states to rank 0; :meth:`~CoupledSimulation.set_state` gives each rank its
-part back (same rank count: bit for bit). The 2D/3D channel (DOLFINx-distributed mesh) with a distributed
-DEM is not supported yet.
+part back (same rank count: bit for bit).
+
+MPI, the 2D/3D channel: the mesh partitioned in the DEM's x slabs (``fesed.fluid.mesh.x_slab_partition``:
+rank r owns the cell columns of its slab and holds the columns within the DEM skin beyond each face,
+periodically across the x faces, as ghost cells; the DEM built with the same fixed cuts,
+``DistributedDEM(cuts=...)``, as :func:`fesed.coupled_run.build_simulation` does). A grain moves less than
+half the skin out of its slab between two migrations, so every rank's grains lie in its local cells: they are
+located on the rank's part of the global lattice (``fesed.locate``, -1 elsewhere; a grain in no local cell
+stops the run with an error), deposited into the local dofs of owned and ghost cells and the ghost rows
+summed into their owners (``Averager.distributed_particles``), the fields evaluated there (their ghost
+values updated after each solve); sums over grains are allreduced as for the column, integrals over the
+fluid (momentum, implicit drag) assembled over the owned cells and allreduced. Checkpoints of this case are
+refused by the CLI.
 """
 from __future__ import annotations
 
@@ -156,6 +167,33 @@ def _wrapped_positions(dem) -> np.ndarray:
     return x
 
 
+def _check_slabs(fluid, dem) -> None:
+    """ValueError (on every rank) unless the channel's mesh is partitioned in the DEM's x slabs over the
+    same ranks (fesed.fluid.mesh.x_slab_partition, DistributedDEM(cuts=...))."""
+    cuts = getattr(fluid.domain, "x_cuts", None)
+    comm = dem.comm
+    if cuts is None or fluid.domain.mesh.comm.Get_size() != comm.Get_size():
+        raise ValueError("a distributed DEM with the channel needs the channel mesh partitioned in x slabs "
+                         "over the DEM's ranks (build it within fesed.fluid.mesh.x_slab_partition, as "
+                         "fesed.coupled_run.build_simulation does)")
+    mine = np.asarray(dem.cuts[1:-1], dtype=float)
+    tol = 1e-12 * float(cuts[-1] - cuts[0])
+    if not np.allclose(mine, np.asarray(cuts[1:-1], dtype=float), rtol=0.0, atol=tol):
+        raise ValueError(f"the DEM's slab cuts {mine.tolist()} differ from the channel mesh's "
+                         f"{np.asarray(cuts[1:-1]).tolist()} (give the DEM the mesh's cuts: "
+                         f"DistributedDEM(cuts=...))")
+
+
+def _check_local(loc, dem, comm) -> None:
+    """RuntimeError on every rank if a rank's grain inside the channel lies in none of its local cells (it
+    moved farther out of its slab than the ghost columns reach)."""
+    missing = int(comm.allreduce(loc.n_not_local, op=_mpi().SUM))
+    if missing:
+        raise RuntimeError(f"coupled channel under MPI: {missing} grain(s) in no local cell of their rank's "
+                           f"mesh (farther from their slab than the ghost cell columns; x slab cuts "
+                           f"{np.asarray(dem.cuts).tolist()})")
+
+
 def set_external_force(dem, f: np.ndarray) -> None:
     """dem.f_ext = f, effective from the first half kick of the next ``dem.run`` (module docstring)."""
     dem.set_external_force(f)
@@ -187,14 +225,22 @@ class CoupledSimulation:
         self.rho_s = dem.mass / (np.pi / 6.0 * self.diameter**3)
         self.comm = getattr(dem, "comm", None)  # a slab-decomposed DEM: collective steps (module docstring)
         d_max = float(self.diameter.max(initial=0.0))
+        # the channel's mesh partitioned in the DEM's slabs (module docstring)
+        self.slabs = self.comm is not None and isinstance(fluid, ChannelFluid)
         if self.comm is not None:
             d_max = self.comm.allreduce(d_max, op=_mpi().MAX)
-            if not isinstance(fluid, ColumnFluid) or fluid.mesh.comm.Get_size() != 1:
-                raise NotImplementedError("a distributed DEM is coupled to the 1DV column only (its mesh on "
-                                          "COMM_SELF, replicated on every rank)")
+            if self.slabs:
+                _check_slabs(fluid, dem)
+            elif not isinstance(fluid, ColumnFluid) or fluid.mesh.comm.Get_size() != 1:
+                raise NotImplementedError("a distributed DEM is coupled to the 1DV column (its mesh on "
+                                          "COMM_SELF, replicated on every rank) or to a channel partitioned "
+                                          "in its slabs")
         params = config.averaging or AveragingParams(bandwidth=6.0 * d_max)
         self.averager = fluid.make_averager(params)
-        self.averager.particle_comm = self.comm
+        if self.slabs:
+            self.averager.distributed_particles = True
+        else:
+            self.averager.particle_comm = self.comm
         self.forces: dict[str, np.ndarray] = {}
         self.fields: AveragedFields | None = None
         self.timings = {p: 0.0 for p in PHASES}
@@ -221,6 +267,8 @@ class CoupledSimulation:
             numba.set_num_threads(self.config.threads)
         with self._timer("locate"):
             loc = fluid.locator.locate(_wrapped_positions(dem))
+            if self.slabs:
+                _check_local(loc, dem, self.comm)
         implicit = bool(self.implicit_axes)
         if implicit:
             K, U_s = self._drag_coefficients(loc), dem.v.copy()
@@ -346,9 +394,14 @@ class CoupledSimulation:
                 from fesed.stability import eps_s_cap
 
                 report = eps_s_cap(self.averager, self.fields).at(self.steps, self.fluid.t)
-                self.first_capped = report.to_dict()
+                first, message = report.to_dict(), report.message
+                if self.slabs:  # the report of the rank with the largest eps_s (collective)
+                    peak = self.averager.eps_s_peak
+                    cand = self.comm.allgather((-math.inf if peak is None else peak[0], first, message))
+                    _, first, message = max(cand, key=lambda c: c[0])
+                self.first_capped = first
                 warnings.warn(f"coupling step {self.steps}: eps_s capped at {self.averager.params.cap} on "
-                              f"{self.fields.n_capped} dofs (counted in summary()); {report.message}",
+                              f"{self.fields.n_capped} dofs (counted in summary()); {message}",
                               stacklevel=3)
             self.n_capped_steps += 1
             self.capped_volume += self.fields.capped_volume
@@ -595,9 +648,15 @@ class ChannelFluid:
         self.rho, self.mu, self.dt = cfg.rho, cfg.rho * cfg.nu, cfg.dt
         self.pressure_model = cfg.scheme.pressure_model
         self.axes = (0, 1) if self.dim == 2 else (0, 1, 2)
-        self.locator = locator_for_domain(self.domain)
+        distributed = self.domain.mesh.comm.Get_size() > 1
+        self.locator = locator_for_domain(self.domain, distributed=distributed)  # (collective)
         md = self.locator.mesh_data
-        self.cell_size = float(np.min(md.volume)) ** (1.0 / self.dim)
+        vmin = float(np.min(md.volume, initial=np.inf))
+        if distributed:
+            from mpi4py import MPI
+
+            vmin = self.domain.mesh.comm.allreduce(vmin, op=MPI.MIN)
+        self.cell_size = vmin ** (1.0 / self.dim)
         self._eval = {k: FieldEvaluator(f, md) for k, f in
                       (("u", solver.u), ("eps", solver.eps_f), ("p", solver.p))}
         self._momentum_forms = [fem.form(solver.eps_f * solver.u[i] * ufl.dx) for i in range(self.dim)]
@@ -658,6 +717,9 @@ class ChannelFluid:
 
     def step(self) -> None:
         self.solver.step()
+        if self.domain.mesh.comm.Get_size() > 1:  # the grains are evaluated in ghost cells too
+            for f in (self.solver.u, self.solver.p):
+                f.x.scatter_forward()
 
     def at_particles(self, loc, vorticity: bool = False) -> dict:
         ev, ax = self._eval, self.axes

@@ -14,6 +14,13 @@ Meshes
   create_interval(comm, points, n, cell_type)``): same positional arguments through 0.9; 0.8 added
   ``dtype=`` (float32/float64 geometry) and a ``partitioner`` keyword; ``create_interval``'s points may
   have to be a tuple of floats (unsure).
+- :func:`cell_partitioner` (a Python callable ``(comm, nparts, tdim, cells: AdjacencyList_int64,
+  ghost_mode) -> AdjacencyList_int32``, each cell's owner first, then the ranks that ghost it; given to
+  ``create_rectangle/create_box`` with ``GhostMode.shared_facet``) and :func:`input_vertex_coordinate`
+  (``geometry.input_global_indices``): the partitioner's signature changed with the mixed-topology work of
+  0.8/0.9 (cells per cell type, the ghost mode argument gone) and ``graph.adjacencylist`` builds the
+  AdjacencyList from 0.6 (unsure of both releases); the box generators' vertex numbering is not part of the
+  API (0.5: y fastest for quadrilaterals, x for the other cells), hence the coordinates from a first mesh.
 - :func:`create_mesh_from_arrays` (``mesh.create_mesh(comm, cells, x, ufl.Mesh(ufl.VectorElement))`` and
   ``cpp.io.perm_vtk``): 0.8 wants a basix.ufl coordinate element (``basix.ufl.element("Lagrange",
   cell, 1, shape=(gdim,))``), ``ufl.VectorElement`` is gone with UFL 2023.2; ``perm_vtk`` moved under
@@ -132,12 +139,51 @@ CELL_TYPES = {
 
 
 # --- meshes -------------------------------------------------------------------------------------------
-def create_box_mesh(comm: MPI.Comm, lo, hi, n, cell: str) -> dmesh.Mesh:
-    """A rectangle (2D) or box (3D) of n cells per direction; collective."""
+def create_box_mesh(comm: MPI.Comm, lo, hi, n, cell: str, partitioner=None) -> dmesh.Mesh:
+    """A rectangle (2D) or box (3D) of n cells per direction; collective. ``partitioner``: a cell
+    partitioner of :func:`cell_partitioner` (None: DOLFINx's graph partitioner, shared-facet ghosts)."""
     ct = CELL_TYPES[cell]
+    pts = [np.asarray(lo, float), np.asarray(hi, float)]
+    if partitioner is None:
+        if len(n) == 2:
+            return dmesh.create_rectangle(comm, pts, list(n), ct)
+        return dmesh.create_box(comm, pts, list(n), ct)
     if len(n) == 2:
-        return dmesh.create_rectangle(comm, [np.asarray(lo, float), np.asarray(hi, float)], list(n), ct)
-    return dmesh.create_box(comm, [np.asarray(lo, float), np.asarray(hi, float)], list(n), ct)
+        return dmesh.create_rectangle(comm, pts, list(n), ct, dmesh.GhostMode.shared_facet, partitioner)
+    return dmesh.create_box(comm, pts, list(n), ct, dmesh.GhostMode.shared_facet, partitioner)
+
+
+def input_vertex_coordinate(msh, axis: int = 0) -> np.ndarray:
+    """Coordinate ``axis`` of every vertex of a degree-1 mesh by its input (original) number, (global
+    vertices,) on every rank (the numbers a cell partitioner sees); collective. The box generators number
+    their vertices differently per cell type (0.5: y fastest for quadrilaterals, x for the others), so a
+    partitioner of a generated mesh takes them from a first, default-partitioned copy."""
+    orig = np.asarray(msh.geometry.input_global_indices, dtype=np.int64)
+    xs = np.ascontiguousarray(msh.geometry.x[:, axis], dtype=np.float64)
+    all_o = np.concatenate(msh.comm.allgather(orig))
+    all_x = np.concatenate(msh.comm.allgather(xs))
+    out = np.full(int(all_o.max()) + 1 if all_o.size else 0, np.nan)
+    out[all_o] = all_x
+    return out
+
+
+def cell_partitioner(destinations):
+    """A DOLFINx cell partitioner from ``destinations(cell_vertices) -> (dest, offsets)``: cell_vertices
+    (cells on this rank, vertices per cell) int64 input vertex numbers (create_box/create_rectangle make
+    every cell on rank 0 in 0.5); dest/offsets the ranks of each cell, the owner first, then the ranks that
+    hold it as a ghost (0.5: ``(comm, nparts, tdim, cells: AdjacencyList_int64, ghost_mode) ->
+    AdjacencyList_int32``)."""
+
+    def partitioner(comm, nparts, tdim, cells, ghost_mode):
+        off = np.asarray(cells.offsets, dtype=np.int64)
+        arr = np.asarray(cells.array, dtype=np.int64)
+        n = len(off) - 1
+        per = int(off[1] - off[0]) if n else 0
+        dest, offsets = destinations(arr.reshape(n, per) if n else np.zeros((0, 1), np.int64))
+        return _cpp.graph.AdjacencyList_int32(np.ascontiguousarray(dest, dtype=np.int32),
+                                              np.ascontiguousarray(offsets, dtype=np.int32))
+
+    return partitioner
 
 
 def create_interval_mesh(comm: MPI.Comm, n: int, lo: float, hi: float) -> dmesh.Mesh:

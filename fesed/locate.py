@@ -30,10 +30,14 @@ Periodic axes (given as particle axes, e.g. ``periodic="xz"`` or (True, False, T
 mesh axes a position outside [lo - tol, hi + tol] gets cell -1 (counted in ``Location.n_outside``);
 one within tol of the domain is clamped onto its boundary.
 
-MPI: serial only for now. Construction makes no collective calls and uses the rank's local cells; a
-:class:`StructuredLocator` requires the whole lattice on the rank (it raises otherwise), and in
-parallel a :class:`TreeLocator` returns -1 for points in no local cell, which would then mean "on
-another rank or outside" (the bounds lo, hi must then be passed, the local ones are not global).
+MPI. Construction uses the rank's local cells (owned and ghost). By default a :class:`StructuredLocator`
+requires the whole lattice on the rank (it raises otherwise) and makes no collective calls. With ``comm``
+(a communicator of the mesh's ranks; :func:`locator_for_domain` passes it on a distributed mesh) it is
+collective: the lattice edges are the union of every rank's (the global lattice), lattice cells without
+local cells map to -1, so a point in no local cell gets cell -1 like one outside the domain but is not
+counted in ``Location.n_outside`` (``Location.n_not_local`` counts it). A :class:`TreeLocator` likewise
+returns -1 for points in no local cell; on a distributed mesh :func:`make_locator` gives it the global
+bounds lo, hi (the local ones are not global).
 """
 from __future__ import annotations
 
@@ -65,6 +69,11 @@ class Location:
     X: np.ndarray
     n_outside: int
     mesh_data: MeshData
+
+    @property
+    def n_not_local(self) -> int:
+        """Points inside the domain but in no local cell (on a distributed mesh: another rank's)."""
+        return int(np.count_nonzero(self.cells < 0)) - self.n_outside
 
     def outside(self) -> np.ndarray:
         """Indices of the particles outside the (non-periodic) domain."""
@@ -144,20 +153,33 @@ class StructuredLocator(_LocatorBase):
     on this rank).
     """
 
-    def __init__(self, msh, periodic=None, axes=None, edges=None, tol=None):
+    def __init__(self, msh, periodic=None, axes=None, edges=None, tol=None, comm=None):
         md = msh if isinstance(msh, MeshData) else MeshData.from_mesh(msh)
-        if not np.all(md.affine):
+        partial = comm is not None and comm.Get_size() > 1
+        # (collective with comm: every rank takes the same branches, the errors are agreed on)
+        affine = bool(np.all(md.affine))
+        if partial:
+            from mpi4py import MPI
+
+            affine = comm.allreduce(affine, op=MPI.LAND)
+        if not affine:
             raise NotStructuredError("non-affine cells")
         given = _edges_dict(edges, md.gdim)
         last_err = None
         for coarsen in (False, True):
+            err = None
             try:
                 e = [np.asarray(given[a], dtype=np.float64) if a in given
-                     else _infer_edges(md, a, coarsen) for a in range(md.gdim)]
-                lattice = _build_lattice(md, e)
+                     else _infer_edges(md, a, coarsen, comm if partial else None) for a in range(md.gdim)]
+                lattice = _build_lattice(md, e, partial=partial)
+            except NotStructuredError as exc:
+                err = exc
+            if partial:
+                errs = [m for m in comm.allgather(None if err is None else str(err)) if m is not None]
+                err = NotStructuredError(errs[0]) if errs else None
+            if err is None:
                 break
-            except NotStructuredError as err:
-                last_err = err
+            last_err = err
         else:
             raise last_err
         self.edges = e
@@ -226,30 +248,43 @@ class TreeLocator(_LocatorBase):
         return Location(cells, X, int(np.count_nonzero(cells < 0)), md)
 
 
-def make_locator(msh, periodic=None, axes=None, edges=None, tol=None, structured: bool | None = None):
+def make_locator(msh, periodic=None, axes=None, edges=None, tol=None, structured: bool | None = None,
+                 distributed: bool = False):
     """A :class:`StructuredLocator` where the mesh is a structured box mesh, else a :class:`TreeLocator`.
 
-    structured=True forces the fast path (raising NotStructuredError), False the tree.
+    structured=True forces the fast path (raising NotStructuredError), False the tree. distributed: the
+    mesh is distributed over its communicator (several ranks): the structured locator on the global lattice
+    (-1 outside the local cells), the tree with the global bounds; collective (module docstring).
     """
     md = MeshData.from_mesh(msh)
+    comm = msh.comm if distributed and msh.comm.Get_size() > 1 else None
     if structured is not False:
         try:
-            return StructuredLocator(md, periodic=periodic, axes=axes, edges=edges, tol=tol)
+            return StructuredLocator(md, periodic=periodic, axes=axes, edges=edges, tol=tol, comm=comm)
         except NotStructuredError:
             if structured:
                 raise
-    return TreeLocator(msh, periodic=periodic, axes=axes, tol=tol, mesh_data=md)
+    lo = hi = None
+    if comm is not None:
+        from mpi4py import MPI
+
+        lo, hi = np.array(md.lo, dtype=float), np.array(md.hi, dtype=float)
+        comm.Allreduce(MPI.IN_PLACE, lo, op=MPI.MIN)
+        comm.Allreduce(MPI.IN_PLACE, hi, op=MPI.MAX)
+    return TreeLocator(msh, periodic=periodic, axes=axes, lo=lo, hi=hi, tol=tol, mesh_data=md)
 
 
-def locator_for_domain(domain, structured: bool | None = None):
-    """A locator for a ``fesed.fluid.mesh.FluidDomain`` (mesh, periodic pairs, layer_edges)."""
+def locator_for_domain(domain, structured: bool | None = None, distributed: bool = False):
+    """A locator for a ``fesed.fluid.mesh.FluidDomain`` (mesh, periodic pairs, layer_edges); distributed:
+    as :func:`make_locator` (collective)."""
     periodic = tuple(p.axis for p in getattr(domain, "periodic", ()))
     edges = None
     le = getattr(domain, "layer_edges", None)
     if le is not None and domain.mesh.geometry.dim >= 2:
         le = np.asarray(le, dtype=float)
         edges = {1: le + (float(domain.lo[1]) - le[0])}
-    return make_locator(domain.mesh, periodic=periodic, edges=edges, structured=structured)
+    return make_locator(domain.mesh, periodic=periodic, edges=edges, structured=structured,
+                        distributed=distributed)
 
 
 def pull_back(md: MeshData, cells: np.ndarray, xm: np.ndarray, X: np.ndarray) -> int:
@@ -271,8 +306,12 @@ def _edges_dict(edges, gdim):
     return {a: v for a, v in enumerate(edges) if v is not None}
 
 
-def _infer_edges(md: MeshData, a: int, coarsen: bool) -> np.ndarray:
+def _infer_edges(md: MeshData, a: int, coarsen: bool, comm=None) -> np.ndarray:
     c = np.sort(md.cell_x[:, :, a].ravel())
+    if comm is not None:  # the global lattice: every rank's vertex coordinates (deduplicated first)
+        ext = c[-1] - c[0] if c.size else 0.0
+        local = c[np.r_[True, np.diff(c) > 1e-9 * ext]] if c.size else c
+        c = np.sort(np.concatenate(comm.allgather(local)))
     ext = c[-1] - c[0]
     e = c[np.r_[True, np.diff(c) > 1e-9 * ext]]
     if coarsen:
@@ -282,8 +321,9 @@ def _infer_edges(md: MeshData, a: int, coarsen: bool) -> np.ndarray:
     return e
 
 
-def _build_lattice(md: MeshData, edges) -> np.ndarray:
-    """(n_lattice, k) DOLFINx cells per lattice cell (flat index ((ix ny) + iy) nz + iz), verified."""
+def _build_lattice(md: MeshData, edges, partial: bool = False) -> np.ndarray:
+    """(n_lattice, k) DOLFINx cells per lattice cell (flat index ((ix ny) + iy) nz + iz), verified; partial:
+    lattice cells may hold no local cell (their rows -1)."""
     gdim = md.gdim
     shape = [len(e) - 1 for e in edges]
     if min(shape) < 1 or any(np.any(np.diff(e) <= 0) for e in edges):
@@ -302,18 +342,29 @@ def _build_lattice(md: MeshData, edges) -> np.ndarray:
     flat = np.ravel_multi_index(tuple(j.T), shape)
     nlat = int(np.prod(shape))
     counts = np.bincount(flat, minlength=nlat)
-    k = md.num_cells // nlat
-    if k < 1 or k * nlat != md.num_cells or np.any(counts != k):
-        raise NotStructuredError(f"{md.num_cells} cells do not fill {nlat} lattice cells evenly")
+    if partial:
+        k = int(counts.max(initial=0))
+        filled = counts > 0
+        if k < 1 or np.any(counts[filled] != k):
+            raise NotStructuredError(f"{md.num_cells} local cells do not fill their lattice cells evenly")
+    else:
+        k = md.num_cells // nlat
+        filled = np.ones(nlat, dtype=bool)
+        if k < 1 or k * nlat != md.num_cells or np.any(counts != k):
+            raise NotStructuredError(f"{md.num_cells} cells do not fill {nlat} lattice cells evenly")
     vol = np.bincount(flat, weights=md.volume, minlength=nlat)
     box = np.ones(nlat)
     widths = np.meshgrid(*[np.diff(e) for e in edges], indexing="ij")
     for w in widths:
         box *= w.ravel()
-    if np.any(np.abs(vol - box) > 1e-9 * box):
+    if np.any(np.abs(vol - box)[filled] > 1e-9 * box[filled]):
         raise NotStructuredError("cells do not tile the lattice cells")
     order = np.argsort(flat, kind="stable")
-    return np.ascontiguousarray(order.reshape(nlat, k).astype(np.int32))
+    if not partial:
+        return np.ascontiguousarray(order.reshape(nlat, k).astype(np.int32))
+    lattice = np.full((nlat, k), -1, dtype=np.int32)
+    lattice[filled] = order.reshape(-1, k)
+    return lattice
 
 
 # ---- Numba kernels --------------------------------------------------------------------------------
@@ -401,6 +452,11 @@ def _locate_structured_block(start, stop, xm, ok, edges, nedge, uniform, inv_h, 
                 j = _bisect(edges[a], nedge[a], c)
             flat = flat * nc + j
         best = lattice[flat, 0]
+        if best < 0:  # a lattice cell of another rank (partial lattice)
+            cells[i] = -1
+            for a in range(gdim):
+                X[i, a] = np.nan
+            continue
         if k > 1:
             best_m = -np.inf
             for q in range(k):

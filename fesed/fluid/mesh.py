@@ -7,10 +7,21 @@ A :class:`FluidDomain` is a DOLFINx mesh with facet tags, a name -> marker map a
 * ``x_min``/``x_max`` (and ``z_min``/``z_max`` in 3D): periodic pairs, the ``*_max`` side slave to ``*_min``.
 
 Geometric tests use a tolerance of 1e-9 times the domain size.
+
+MPI slabs along x (:func:`x_slab_partition`, for the coupled channel with the slab-decomposed DEM): inside
+that context :func:`build_channel` on several ranks cuts the nx columns of cells into P slabs of whole
+columns, slab r (columns round(r nx / P) .. round((r + 1) nx / P) - 1) owned by rank r, and gives every rank
+the columns within ``ghost_width`` (at least one column) beyond each face of its slab as ghost cells, across
+the periodic x faces too (the last rank holds the first columns as ghosts, the first rank the last ones);
+``FluidDomain.x_cuts`` holds the slab bounds [m]. So a grain of rank r's DEM slab that has moved less than
+ghost_width out of it since the last migration lies in a local cell of rank r.
 """
 
 from __future__ import annotations
 
+import contextvars
+import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -47,6 +58,8 @@ class FluidDomain:
     periodic: the periodic pairs.
     lo, hi: corners of the global bounding box [m].
     layer_edges: heights of the horizontal layer interfaces [m] (graded channel), or None.
+    x_cuts: the x slab bounds [m] (P + 1,) of a slab-partitioned mesh (rank r owns the cells with
+        x_cuts[r] <= midpoint x < x_cuts[r + 1]), or None (DOLFINx's partition).
     """
 
     mesh: object
@@ -56,6 +69,7 @@ class FluidDomain:
     lo: np.ndarray = field(default_factory=lambda: np.zeros(3))
     hi: np.ndarray = field(default_factory=lambda: np.ones(3))
     layer_edges: np.ndarray | None = None
+    x_cuts: np.ndarray | None = None
 
     @property
     def comm(self) -> MPI.Comm:
@@ -95,15 +109,88 @@ def layer_edges(height: float, ny: int, grading: float) -> np.ndarray:
     return height * graded_coordinates(np.arange(ny + 1) / ny, ny, grading)
 
 
+_X_SLABS: contextvars.ContextVar = contextvars.ContextVar("fesed_x_slabs", default=None)
+
+
+@contextmanager
+def x_slab_partition(ghost_width: float = 0.0):
+    """Within this context :func:`build_channel` on several ranks partitions the mesh in x slabs with
+    ghost columns at least ``ghost_width`` [m] (and one column) wide (module docstring)."""
+    token = _X_SLABS.set(float(ghost_width))
+    try:
+        yield
+    finally:
+        _X_SLABS.reset(token)
+
+
+def slab_columns(nx: int, nranks: int) -> np.ndarray:
+    """(P + 1,) first column of each slab (and nx): round(r nx / P)."""
+    return np.array([round(r * nx / nranks) for r in range(nranks + 1)], dtype=np.int64)
+
+
+def _slab_destinations(vertex_x: np.ndarray, lo: float, h: float, nx: int, columns: np.ndarray,
+                       ghost_columns: int, periodic: bool):
+    """The destinations(cell_vertices) of fesed.dolfinx_compat.cell_partitioner for x slabs of whole
+    columns of a mesh of nx uniform columns of width h from x = lo (vertex_x: x of every input vertex):
+    owner by the column of the cell's midpoint, ghosts on every other rank whose slab lies within
+    ghost_columns columns (periodically along x where ``periodic``)."""
+    nranks = len(columns) - 1
+
+    def destinations(cell_vertices: np.ndarray):
+        nc = cell_vertices.shape[0]
+        if nc == 0:
+            return np.zeros(0, np.int32), np.zeros(1, np.int32)
+        xc = vertex_x[cell_vertices].mean(axis=1)
+        col = np.clip(np.floor((xc - lo) / h).astype(np.int64), 0, nx - 1)
+        owner = np.searchsorted(columns, col, side="right") - 1
+        ghost = np.zeros((nc, nranks), dtype=bool)
+        for s in range(nranks):
+            a, b = columns[s], columns[s + 1]
+            before, after = a - 1 - col, col - b   # columns before the slab's first, after its last
+            if periodic:
+                before, after = np.mod(before, nx), np.mod(after, nx)
+            near = ((before >= 0) & (before < ghost_columns)) | ((after >= 0) & (after < ghost_columns))
+            ghost[:, s] = near
+        ghost[np.arange(nc), owner] = False
+        counts = 1 + ghost.sum(axis=1)
+        offsets = np.concatenate([[0], np.cumsum(counts)])
+        dest = np.empty(offsets[-1], dtype=np.int64)
+        dest[offsets[:-1]] = owner
+        rows, ranks = np.nonzero(ghost)  # row-major: each cell's ghost ranks in rank order
+        pos = offsets[rows] + 1 + (np.arange(len(rows)) - np.searchsorted(rows, rows))
+        dest[pos] = ranks
+        return dest, offsets
+
+    return destinations
+
+
 def build_channel(cfg: ChannelConfig, comm: MPI.Comm = MPI.COMM_WORLD) -> FluidDomain:
     """The periodic channel of ``cfg``: box mesh, vertical grading toward the bed, boundary tags;
-    collective."""
+    collective. Within :func:`x_slab_partition` on several ranks: partitioned in x slabs (module
+    docstring)."""
     H = cfg.height
     if cfg.dim == 2:
         lo, hi, n = [0.0, 0.0], [cfg.length, H], [cfg.nx, cfg.ny]
     else:
         lo, hi, n = [0.0, 0.0, 0.0], [cfg.length, H, cfg.depth], [cfg.nx, cfg.ny, cfg.nz]
-    msh = compat.create_box_mesh(comm, lo, hi, n, cfg.cell)
+    ghost_width, partitioner, cuts = _X_SLABS.get(), None, None
+    if ghost_width is not None and comm.size > 1:
+        columns = slab_columns(cfg.nx, comm.size)
+        h = cfg.length / cfg.nx
+        k = max(1, math.ceil(ghost_width / h - 1e-9))
+        if np.any(np.diff(columns) < k):
+            raise ValueError(f"x slabs of the channel: {comm.size} ranks get fewer than {k} cell column(s) "
+                             f"each (nx = {cfg.nx}, ghost width {ghost_width:.3g} m, cell {h:.3g} m); use at "
+                             f"most {cfg.nx // k} ranks")
+        # the input vertex numbers' x from a default-partitioned copy (fesed.dolfinx_compat)
+        vertex_x = compat.input_vertex_coordinate(compat.create_box_mesh(comm, lo, hi, n, cfg.cell))
+        partitioner = compat.cell_partitioner(_slab_destinations(vertex_x, lo[0], h, cfg.nx, columns, k,
+                                                                 periodic=True))
+        cuts = lo[0] + columns * h
+        cuts[-1] = hi[0]
+    msh = compat.create_box_mesh(comm, lo, hi, n, cfg.cell, partitioner)
+    if cuts is not None:
+        _check_slabs(msh, cuts, comm)
     x = msh.geometry.x
     x[:, 1] = H * graded_coordinates(np.clip(x[:, 1] / H, 0.0, 1.0), cfg.ny, cfg.grading)
     lo3, hi3 = np.zeros(3), np.zeros(3)
@@ -111,7 +198,20 @@ def build_channel(cfg: ChannelConfig, comm: MPI.Comm = MPI.COMM_WORLD) -> FluidD
     axes = ("x",) if cfg.dim == 2 else ("x", "z")
     domain = tag_box_boundaries(msh, lo3, hi3, periodic=axes)
     domain.layer_edges = layer_edges(H, cfg.ny, cfg.grading)
+    domain.x_cuts = cuts
     return domain
+
+
+def _check_slabs(msh, cuts: np.ndarray, comm: MPI.Comm) -> None:
+    """RuntimeError (on every rank) unless each rank owns exactly the cells of its slab."""
+    tdim = msh.topology.dim
+    owned = compat.num_owned_cells(msh)
+    mid = compat.compute_midpoints(msh, tdim, np.arange(owned, dtype=np.int32))[:, 0]
+    r = comm.rank
+    bad = int(np.count_nonzero((mid < cuts[r]) | (mid >= cuts[r + 1])))
+    bad = comm.allreduce(bad, op=MPI.SUM)
+    if bad:
+        raise RuntimeError(f"x slab partition of the channel mesh: {bad} cells owned outside their slab")
 
 
 def tag_box_boundaries(msh, lo: np.ndarray, hi: np.ndarray, periodic=("x",)) -> FluidDomain:

@@ -129,7 +129,8 @@ def test_sheetflow_mini_on_two_ranks_matches_serial(mpirun, fesed_exe, tmp_path)
     micromechanics (grains and contacts gathered to rank 0 by id, Voronoi there) agree; the same contacts
     with the same coordination numbers; the bed is built once, by rank 0, into the cache."""
     cache = tmp_path / "beds"
-    sets = (SMALL_AREA, f'particles.bed.cache="{cache}"', "run.t_end=0.025", "run.output_every=0.0125",
+    sets = (SMALL_AREA, f'particles.bed.cache="{cache}"', "fluid.column.dt=0.000625", "run.t_end=0.025",
+            "run.output_every=0.0125",
             "sheetflow.phases=[0.0, 0.004]", "sheetflow.sample_every=0.00125")
     one, _ = run_scene(mpirun, fesed_exe, tmp_path / "one", 1, "sheetflow-mini", *sets)  # builds the bed
     two, _ = run_scene(mpirun, fesed_exe, tmp_path / "two", 2, "sheetflow-mini", *sets)
@@ -176,59 +177,3 @@ def test_sheetflow_mini_on_two_ranks_matches_serial(mpirun, fesed_exe, tmp_path)
         assert i1["n_contacts"] == i2["n_contacts"] and i1["cn_pdf_peak"] == i2["cn_pdf_peak"]
     assert_one_series(tmp_path / "one", tmp_path / "two", 720)
     assert set(two["plots"]) == set(one["plots"]) and two["plots"]
-
-
-CHANNEL = """
-name = "coupled-channel"
-[run]
-t_end = 0.004
-output_every = 0.002
-[domain]
-lo = [0.0, 0.0, 0.0]
-hi = [0.004, 0.008, 0.002]
-periodic = [true, false, true]
-[contact]
-kn = 20.0
-restitution = 0.01
-friction = 0.4
-[dem]
-dt = 2.0e-6
-[body]
-gravity = [0.0, -9.81, 0.0]
-[[walls]]
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-[particles.lattice]
-counts = [6, 3, 3]
-spacing = 6.0e-4
-diameter = 2.7e-4
-density = 2650.0
-origin = [3.0e-4, 4.0e-3, 3.0e-4]
-jitter = 2.0e-5
-[fluid]
-mode = "channel"
-[fluid.forcing]
-kind = "pressure-gradient"
-dpdx = 0.0
-[fluid.channel]
-length = 0.004
-height = 0.008
-depth = 0.0
-nx = 8
-ny = 16
-cell = "quadrilateral"
-start = "rest"
-dt = 2.0e-4
-"""
-
-
-def test_coupled_channel_is_refused_on_two_ranks_with_a_clear_message(mpirun, fesed_exe, tmp_path):
-    """The channel (its DOLFINx-distributed mesh) with the slab DEM is not supported yet: exit 2 on every
-    rank, with the reason, before anything is written."""
-    scene = tmp_path / "channel.toml"
-    scene.write_text(CHANNEL)
-    out = mpirun(2, [fesed_exe, "run", str(scene), "--out", str(tmp_path / "ch"), "--no-progress"],
-                 check=False)
-    assert out.returncode == 2, out.stderr
-    assert "the coupled channel does not run on several MPI ranks yet" in out.stderr
-    assert not (tmp_path / "ch").exists()

@@ -151,12 +151,6 @@ def _prepare_restart(args: argparse.Namespace):
     return scene, run_dir, restart, every
 
 
-def _is_sheetflow(scene) -> bool:
-    from fesed.sheetflow_run import is_sheetflow
-
-    return is_sheetflow(scene)
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     """Validate, choose the output folder (or read the checkpoint to restart from), then run and
     summarise."""
@@ -178,11 +172,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     # column: the column on every rank, the DEM in slabs; coupled channel: mesh and DEM in the same x slabs;
     # checkpoints of the channel under mpirun are refused by checkpoint_interval, restarts here)
     channel = scene.kind == "coupled" and scene.fluid is not None and scene.fluid.mode == "channel"
-    if comm is not None and channel and _is_sheetflow(scene):
-        return _error(f"scene {scene.name!r}: the sheet-flow recorder of the coupled channel (fesed."
-                      f"sheetflow_output, its horizontal means over the local dofs) does not run on several "
-                      f"MPI ranks yet; run it without mpirun (coupled channel scenes without "
-                      f"[particles.bed], and the sheet flow in the 1DV column, run under mpirun)")
     if comm is not None and restart is not None and channel:
         return _error(f"--restart {args.restart}: checkpoints of the VANS channel (fluid.mode = 'channel') "
                       f"are written and read in serial runs only, this run has {comm.Get_size()} MPI ranks; "

@@ -155,34 +155,6 @@ class _FixedSlabEngine:
         return getattr(self._module, name)
 
 
-def _profile(func) -> tuple[np.ndarray, np.ndarray]:
-    """(y, values) of a scalar field, or of the x component of a vector one, averaged over the dofs at
-    each height (1DV: one dof per height; channel: the horizontal average over the dofs at a height). On a
-    distributed mesh over every rank's owned dofs (collective; the same on every rank)."""
-    V = func.function_space
-    comm = V.mesh.comm
-    coords = V.tabulate_dof_coordinates()
-    bs = V.dofmap.index_map_bs
-    values = np.asarray(func.x.array).reshape(-1, bs)[:, 0]
-    y = np.round(coords[:, 1] if coords[:, 1].any() else coords[:, 0], 12)
-    if comm.Get_size() == 1:
-        heights, inverse = np.unique(y, return_inverse=True)
-        return heights, np.bincount(inverse, weights=values) / np.bincount(inverse)
-    from mpi4py import MPI
-
-    owned = V.dofmap.index_map.size_local
-    y, values = y[:owned], values[:owned]
-    is_2d = comm.allreduce(bool(coords[:, 1].any()), op=MPI.LOR)
-    if not is_2d:  # (a rank whose dofs all lie at y = 0 took the x coordinates)
-        y = np.round(coords[:owned, 0], 12)
-    heights = np.unique(np.concatenate(comm.allgather(np.unique(y))))
-    inverse = np.searchsorted(heights, y)
-    sums = np.bincount(inverse, weights=values, minlength=len(heights))
-    counts = np.bincount(inverse, minlength=len(heights)).astype(float)
-    sums, counts = comm.allreduce(sums, op=MPI.SUM), comm.allreduce(counts, op=MPI.SUM)
-    return heights, sums / counts
-
-
 def _fluid_velocity(fluid):
     return fluid.solver.u
 
@@ -330,14 +302,16 @@ class CoupledRun:
                 raise KeyboardInterrupt
 
     def _output(self) -> None:
+        from fesed.fluid.profiles import dof_height_mean
+
         sim = self.sim
         with _timed(self.timers, "output"):
             if self.series is not None:
                 forces = fluid_force_point_data(sim.dem.n, sim.forces)
                 write_snapshot(self.series, sim.dem, sim.t, extra=forces)
-            y, ux = _profile(_fluid_velocity(sim.fluid))
+            y, ux = dof_height_mean(_fluid_velocity(sim.fluid))
             if sim.fields is not None:
-                ye, eps_s = _profile(sim.fields.eps_s)
+                ye, eps_s = dof_height_mean(sim.fields.eps_s)
             else:
                 ye, eps_s = y, np.zeros_like(y)
             if self.profiles["y"] is None:
@@ -359,6 +333,8 @@ class CoupledRun:
             self.sheetflow.record()
 
     def _sample(self) -> None:
+        from fesed.fluid.profiles import dof_height_mean
+
         sim = self.sim
         self._record_history()
         if (sim.fields is None or sim.t <= 0.5 * self.scene.run.t_end or parallel.n_global(sim.dem) < 2
@@ -366,7 +342,7 @@ class CoupledRun:
             return
         ys = np.asarray(sim.dem.x)[:, 1]
         top = float(parallel.reduce(self.comm, float(np.max(ys)) if ys.size else -math.inf, "max"))
-        y, eps_f = _profile(sim.fields.eps_f)
+        y, eps_f = dof_height_mean(sim.fields.eps_f)
         core = (y > 0.25 * top) & (y < 0.75 * top)
         self.samples["t"].append(float(sim.t))
         self.samples["dp"].append(-float(self._assemble(self._dp_form)))

@@ -236,29 +236,21 @@ def _p1_nodes(func):
     return y[order], np.asarray(func.x.array).reshape(-1, bs)[order]
 
 
-def _horizontal_mean(func):
-    """(heights, mean over the dofs at each height of the x / scalar component) of a channel Function
-    (an approximation of the area average where the mesh is not uniform in x, z)."""
-    coords = func.function_space.tabulate_dof_coordinates()
-    bs = func.function_space.dofmap.index_map_bs
-    vals = np.asarray(func.x.array).reshape(-1, bs)[:, 0]
-    y = np.round(coords[:, 1], 12)
-    h, inv = np.unique(y, return_inverse=True)
-    return h, np.bincount(inv, weights=vals) / np.bincount(inv)
-
-
 def column_profiles(sim, fields=None) -> ColumnProfiles:
     """The profiles of a CoupledSimulation: its ColumnFluid's P1 nodes and P2 velocity (exact), or a
-    ChannelFluid's dof heights (horizontal dof means; the velocity interpolated linearly)."""
+    ChannelFluid's dof heights (horizontal dof means over every rank's owned dofs, collective; the
+    velocity interpolated linearly)."""
     f = sim.fields if fields is None else fields
     solver = sim.fluid.solver
     if hasattr(solver, "sample"):                      # the 1DV ColumnSolver
         y, eps = _p1_nodes(f.eps_s)
         _, flux = _p1_nodes(f.flux)
         return ColumnProfiles(y, eps[:, 0].copy(), flux[:, 0].copy(), solver.sample)
-    y, eps = _horizontal_mean(f.eps_s)
-    _, flux = _horizontal_mean(f.flux)
-    yu, u = _horizontal_mean(solver.u)
+    from fesed.fluid.profiles import dof_height_mean
+
+    y, eps = dof_height_mean(f.eps_s)
+    _, flux = dof_height_mean(f.flux)
+    yu, u = dof_height_mean(solver.u)
     return ColumnProfiles(y, eps, flux, lambda pts: np.interp(pts, yu, u))
 
 

@@ -84,3 +84,29 @@ class ProfileRecorder:
         for name, rows in self.rows.items():
             out[name] = np.asarray(rows).reshape(len(rows), n)
         return out
+
+
+def dof_height_mean(func) -> tuple[np.ndarray, np.ndarray]:
+    """(y, values) of a scalar field, or of the x component of a vector one, averaged over the dofs at
+    each height (1DV: one dof per height; channel: the horizontal average over the dofs at a height). On a
+    distributed mesh over every rank's owned dofs (collective; the same on every rank)."""
+    V = func.function_space
+    comm = V.mesh.comm
+    coords = V.tabulate_dof_coordinates()
+    bs = V.dofmap.index_map_bs
+    values = np.asarray(func.x.array).reshape(-1, bs)[:, 0]
+    y = np.round(coords[:, 1] if coords[:, 1].any() else coords[:, 0], 12)
+    if comm.Get_size() == 1:
+        heights, inverse = np.unique(y, return_inverse=True)
+        return heights, np.bincount(inverse, weights=values) / np.bincount(inverse)
+    owned = V.dofmap.index_map.size_local
+    y, values = y[:owned], values[:owned]
+    is_2d = comm.allreduce(bool(coords[:, 1].any()), op=MPI.LOR)
+    if not is_2d:  # (a rank whose dofs all lie at y = 0 took the x coordinates)
+        y = np.round(coords[:owned, 0], 12)
+    heights = np.unique(np.concatenate(comm.allgather(np.unique(y))))
+    inverse = np.searchsorted(heights, y)
+    sums = np.bincount(inverse, weights=values, minlength=len(heights))
+    counts = np.bincount(inverse, minlength=len(heights)).astype(float)
+    sums, counts = comm.allreduce(sums, op=MPI.SUM), comm.allreduce(counts, op=MPI.SUM)
+    return heights, sums / counts

@@ -26,7 +26,8 @@ if "tight" in sys.argv[3:]:  # (before fesed.averaging reads the options databas
 import ufl  # noqa: E402
 from dolfinx import fem  # noqa: E402
 
-from fesed.coupled_run import _profile, build_simulation  # noqa: E402
+from fesed.coupled_run import build_simulation  # noqa: E402
+from fesed.fluid.profiles import dof_height_mean  # noqa: E402
 from fesed.parallel import gather_particles  # noqa: E402
 from fesed.scene import load_scene  # noqa: E402
 
@@ -143,8 +144,8 @@ def main():
                                    "drag": sim.forces.get("drag", np.zeros((sim.dem.n, 3)))})
     u = dof_values(s.u)
     p = dof_values(s.p)
-    y, ux = _profile(s.u)  # (collective)
-    ye, eps = _profile(sim.fields.eps_s)
+    y, ux = dof_height_mean(s.u)  # (collective)
+    ye, eps = dof_height_mean(sim.fields.eps_s)
     migrated = COMM.allreduce(getattr(sim.dem, "migrated", 0))
     momentum, transit = sim.particle_momentum().tolist(), sim.momentum_in_transit.tolist()  # collective
     fluid_momentum = sim.fluid.momentum().tolist()

@@ -137,8 +137,8 @@ def test_mpi_channel_triangles_match_serial_to_round_off(case):
 def test_mpi_channel_cli_run_and_checkpoint_refusal(mpirun, fesed_exe, tmp_path):
     """`mpirun -n 2 fesed run` of the coupled channel: status ok, one particle series from rank 0 with every
     grain once, the profiles of the serial run (to the solver tolerance: u_x is ~2e-7 m/s here, settling
-    grains only); --checkpoint-every and the sheet flow in the channel are refused with the reason, before
-    anything is written."""
+    grains only, the horizontal means of fesed.fluid.profiles.dof_height_mean that the sheet-flow recorder
+    uses too); --checkpoint-every is refused with the reason, before anything is written."""
     import meshio
 
     import channel_cases
@@ -166,9 +166,3 @@ def test_mpi_channel_cli_run_and_checkpoint_refusal(mpirun, fesed_exe, tmp_path)
     assert proc.returncode == 2, proc.stderr
     assert "checkpoints of the VANS channel" in proc.stderr
     assert not (tmp_path / "ck").exists()
-    # the sheet flow in the channel (its recorder's horizontal means are per rank) is refused too
-    proc = mpirun(2, [fesed_exe, "run", "sheetflow-case1", "--out", str(tmp_path / "sf"), "--no-progress"],
-                  check=False)
-    assert proc.returncode == 2, proc.stderr
-    assert "the sheet-flow recorder of the coupled channel" in proc.stderr
-    assert not (tmp_path / "sf").exists()

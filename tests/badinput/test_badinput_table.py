@@ -26,7 +26,7 @@ import pytest
 from fesed.cli import main
 
 BED, TWO, SG = "bed-settle", "two-sphere-collision", "settling-grain"
-ONE_D, TWO_D = "stokes-layer-1dv", "stokes-layer"
+ONE_D = "stokes-layer-1dv"
 
 GOOD_FILE = """
 name = "file-scene"
@@ -161,8 +161,7 @@ CASES = {
     "--checkpoint-every NaN": Case((TWO, "--checkpoint-every", "nan"), "--checkpoint-every", "nan"),
     "--checkpoint-every below one step": Case((TWO, "--checkpoint-every", "1e-9"), "--checkpoint-every",
                                               "1e-09", also=("[8e-07, inf)",)),
-    "--checkpoint-every in channel mode": Case((TWO_D, "--checkpoint-every", "0.1"), "--checkpoint-every",
-                                               "'channel'"),
+    "--checkpoint-every infinite": Case((TWO, "--checkpoint-every", "inf"), "--checkpoint-every", "inf"),
     # --restart
     "--restart of a folder without a checkpoint": Case(("--restart", "{OUT}"), "--restart", "{OUT}",
                                                        out="given", also=("no checkpoint",)),

@@ -89,7 +89,7 @@ def test_fluid_scene_lists_its_models(tmp_path, capsys):
 
 
 def test_coupled_scene_lists_forces_and_averaging(tmp_path, capsys):
-    active, printed = run_and_read("fluidized-bed", ["run.t_end=0.0004", "run.output_every=0.0002"], tmp_path,
+    active, printed = run_and_read("fluidized-bed", ["run.t_end=0.0008", "run.output_every=0.0004"], tmp_path,
                                    capsys)
     expected = {"kind": "coupled", "fluid": True, "fluid_mode": "column", "closure": "laminar",
                 "particles": 320, "drag": "syamlal-obrien", "lift": False, "pressure_gradient": True,

@@ -28,58 +28,12 @@ from fesed.cli import checkpoint_interval, main
 from fesed.schema import SceneError
 from fesed.scene import load_scene
 from state_tree import flat
+from coupled_channel_scene import channel_scene
 
 # wall-clock timers and NumPy's global random state (seeded per process; nothing draws from it)
 NOT_COMPARED = ("timers", "timings", "seconds", "assemblies", "rng")
 STOKES = ["stokes-layer", "--set", "run.output_every=0.25", "--checkpoint-every", "0.25"]
 
-# a 2D VANS channel (x-y, 2 mm deep for the grains): 54 grains settling in a current (as
-# tests/fesed/test_fesed_coupled_run.py), with lift and added mass (their history is state)
-CHANNEL = """
-name = "coupled-channel"
-[run]
-t_end = 0.004
-output_every = 0.001
-[domain]
-lo = [0.0, 0.0, 0.0]
-hi = [0.004, 0.008, 0.002]
-periodic = [true, false, true]
-[contact]
-kn = 20.0
-restitution = 0.01
-friction = 0.4
-[dem]
-dt = 2.0e-6
-[body]
-gravity = [0.0, -9.81, 0.0]
-[[walls]]
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-[particles.lattice]
-counts = [6, 3, 3]
-spacing = 6.0e-4
-diameter = 2.7e-4
-density = 2650.0
-origin = [3.0e-4, 4.0e-3, 3.0e-4]
-jitter = 2.0e-5
-[fluid]
-mode = "channel"
-[fluid.forcing]
-kind = "pressure-gradient"
-dpdx = -0.5
-[fluid.channel]
-length = 0.004
-height = 0.008
-depth = 0.0
-nx = 8
-ny = 16
-cell = "quadrilateral"
-start = "rest"
-dt = 2.0e-4
-[coupling]
-lift = true
-added_mass = true
-"""
 
 
 def run(argv, capsys=None) -> int:
@@ -264,7 +218,7 @@ def test_solver_state_lists_every_field_the_solver_holds():
 # --------------------------------------------------------------------------------------------- coupled
 def test_coupled_channel_interrupted_and_restarted_is_bit_identical(tmp_path, monkeypatch, capsys):
     path = tmp_path / "channel.toml"
-    path.write_text(CHANNEL)
+    path.write_text(channel_scene(output_every=0.001, dpdx=-0.5, added_mass=True))
     plain, full, cut = tmp_path / "plain", tmp_path / "full", tmp_path / "cut"
     ckpt = ["--checkpoint-every", "0.001"]
     assert run([str(path), "--out", str(plain)], capsys) == 0

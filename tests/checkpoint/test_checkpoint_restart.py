@@ -328,10 +328,10 @@ def test_smaller_step_halves_the_step_that_failed():
     from fesed.scene import load_scene
 
     assert smaller_step(load_scene("bed-settle"), False) == ["dem.dt=1e-06"]
-    sg = load_scene("settling-grain")  # 100 sub-steps: halving the fluid step keeps it a multiple
-    assert smaller_step(sg, False) == ["dem.dt=1e-06"]
+    sg = load_scene("settling-grain")  # 28 sub-steps: halving the fluid step keeps it a multiple
+    assert smaller_step(sg, False) == [f"dem.dt={sg.dem.dt / 2!r}"]
     assert smaller_step(sg, True) == ["fluid.column.dt=0.0001"]
-    odd = load_scene("settling-grain", ["fluid.column.dt=2.2e-5"])  # 11 sub-steps
+    odd = load_scene("settling-grain", ["dem.dt=2e-6", "fluid.column.dt=2.2e-5"])  # 11 sub-steps
     assert smaller_step(odd, True) == ["fluid.column.dt=1.1e-05", "dem.dt=1e-06"]
     assert smaller_step(load_scene("stokes-layer-1dv"), True) == ["fluid.column.dt=0.0125"]
     assert smaller_step(load_scene("stokes-layer"), True)[0].startswith("fluid.channel.dt=")

@@ -44,7 +44,9 @@ def cache(tmp_path_factory):
 
 
 def argv(out, cache):
-    sets = [SMALL_AREA, f'particles.bed.cache="{cache}"', "run.t_end=0.025", "run.output_every=0.00625",
+    # the fluid step pinned at 6.25e-4 s (the scene's is 2.5e-3 s): 40 coupling steps, samples every 2
+    sets = [SMALL_AREA, f'particles.bed.cache="{cache}"', "fluid.column.dt=0.000625", "run.t_end=0.025",
+            "run.output_every=0.00625",
             "sheetflow.phases=[0.0, 0.004]", "sheetflow.sample_every=0.00125"]
     return ["run", "sheetflow-mini", "--out", str(out), "--no-progress", "--checkpoint-every", "0.00625",
             *[a for s in sets for a in ("--set", s)]]

@@ -10,13 +10,15 @@ import pytest
 
 from fesed.cli import main
 from fesed.scene import Coupling, load_scene
+from coupled_channel_scene import CHANNEL_2D
 
 
-@pytest.mark.parametrize("name", ["settling-grain", "fluidized-bed"])
-def test_builtin_coupled_scene_checks(name, capsys):
+# sub-steps per fluid step of the defaults (benchmarks/speed_accuracy.py): t_c/20.4 at 2e-4 s and 4e-4 s
+@pytest.mark.parametrize(("name", "substeps"), [("settling-grain", 28), ("fluidized-bed", 80)])
+def test_builtin_coupled_scene_checks(name, substeps, capsys):
     assert main(["check", name]) == 0
     out = capsys.readouterr().out
-    assert "coupling: drag syamlal-obrien" in out and "100 DEM sub-steps per fluid step" in out
+    assert "coupling: drag syamlal-obrien" in out and f"{substeps} DEM sub-steps per fluid step" in out
     scene = load_scene(name)
     assert scene.kind == "coupled" and isinstance(scene.coupling, Coupling)
     assert scene.coupling.bandwidth > 0
@@ -32,8 +34,8 @@ def test_short_settling_grain_run(tmp_path, capsys):
     assert "terminal velocity" in text.out
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["kind"] == "coupled"
-    assert summary["coupling_steps"] == 100 and summary["coupling"]["substeps"] == 100
-    assert summary["dem_steps"] == 10_000
+    assert summary["coupling_steps"] == 100 and summary["coupling"]["substeps"] == 28
+    assert summary["dem_steps"] == 2_800
     for phase in ("locate", "average", "fluid", "evaluate", "forces", "dem"):
         assert summary["timers_s"][f"coupling.{phase}"] >= 0.0
     prof = summary["profiles"]
@@ -72,56 +74,11 @@ def test_default_output_folder_is_not_overwritten(tmp_path, monkeypatch, capsys)
     assert (tmp_path / "runs/settling-grain-2/summary.json").is_file()
 
 
-# a 2D VANS channel (x-y, 2 mm deep for the grains), 54 grains settling (tests/coupled/test_coupled_channel)
-CHANNEL = """
-name = "coupled-channel"
-[run]
-t_end = 0.004
-output_every = 0.002
-[domain]
-lo = [0.0, 0.0, 0.0]
-hi = [0.004, 0.008, 0.002]
-periodic = [true, false, true]
-[contact]
-kn = 20.0
-restitution = 0.01
-friction = 0.4
-[dem]
-dt = 2.0e-6
-[body]
-gravity = [0.0, -9.81, 0.0]
-[[walls]]
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-[particles.lattice]
-counts = [6, 3, 3]
-spacing = 6.0e-4
-diameter = 2.7e-4
-density = 2650.0
-origin = [3.0e-4, 4.0e-3, 3.0e-4]
-jitter = 2.0e-5
-[fluid]
-mode = "channel"
-[fluid.forcing]
-kind = "pressure-gradient"
-dpdx = 0.0
-[fluid.channel]
-length = 0.004
-height = 0.008
-depth = 0.0
-nx = 8
-ny = 16
-cell = "quadrilateral"
-start = "rest"
-dt = 2.0e-4
-[coupling]
-lift = true
-"""
 
 
 def test_short_coupled_channel_run(tmp_path, capsys):
     path = tmp_path / "ch.toml"
-    path.write_text(CHANNEL)
+    path.write_text(CHANNEL_2D)
     out = tmp_path / "ch"
     assert main(["check", str(path)]) == 0
     rc = main(["run", str(path), "--out", str(out), "--set", "run.progress=false"])
@@ -142,7 +99,7 @@ def test_short_coupled_channel_run(tmp_path, capsys):
 ])
 def test_bad_coupled_channel_input(overrides, expected, tmp_path, capsys):
     path = tmp_path / "ch.toml"
-    path.write_text(CHANNEL)
+    path.write_text(CHANNEL_2D)
     out = tmp_path / "out"
     rc = main(["run", str(path), "--out", str(out)] + [a for o in overrides for a in ("--set", o)])
     err = capsys.readouterr().err

@@ -31,54 +31,11 @@ from fesed.fluid.profiles import dof_height_mean  # noqa: E402
 from fesed.parallel import gather_particles  # noqa: E402
 from fesed.scene import load_scene  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, when run as a program
+from coupled_channel_scene import CHANNEL_2D  # noqa: E402
+
 COMM = MPI.COMM_WORLD
 
-# a 2D VANS channel (x-y, 2 mm deep for the grains), 54 grains in a 4 mm periodic channel (as
-# tests/fesed/test_fesed_coupled_run.py), lift and the pressure-gradient force on (model B)
-CHANNEL_2D = """
-name = "coupled-channel"
-[run]
-t_end = 0.004
-output_every = 0.002
-[domain]
-lo = [0.0, 0.0, 0.0]
-hi = [0.004, 0.008, 0.002]
-periodic = [true, false, true]
-[contact]
-kn = 20.0
-restitution = 0.01
-friction = 0.4
-[dem]
-dt = 2.0e-6
-[body]
-gravity = [0.0, -9.81, 0.0]
-[[walls]]
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-[particles.lattice]
-counts = [6, 3, 3]
-spacing = 6.0e-4
-diameter = 2.7e-4
-density = 2650.0
-origin = [3.0e-4, 4.0e-3, 3.0e-4]
-jitter = 2.0e-5
-[fluid]
-mode = "channel"
-[fluid.forcing]
-kind = "pressure-gradient"
-dpdx = 0.0
-[fluid.channel]
-length = 0.004
-height = 0.008
-depth = 0.0
-nx = 8
-ny = 16
-cell = "quadrilateral"
-start = "rest"
-dt = 2.0e-4
-[coupling]
-lift = true
-"""
 
 # the same grains in a 3D channel 2 mm deep (hexahedra), z periodic too
 CHANNEL_3D = (CHANNEL_2D.replace("depth = 0.0\nnx = 8\nny = 16", "depth = 0.002\nnx = 8\nny = 8\nnz = 2")

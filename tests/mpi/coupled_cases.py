@@ -20,8 +20,10 @@ from fesed.scene import load_scene
 
 COMM = MPI.COMM_WORLD
 CASES = {
-    # 320 grains fluidized at q = 6 mm/s in a 4.5 d wide periodic column: grains cross the slab boundary
-    "fluidized-bed": ("fluidized-bed", ["run.t_end=0.02"]),
+    # 320 grains fluidized at q = 6 mm/s in a 4.5 d wide periodic column: grains cross the slab boundary;
+    # the steps and cells before the scene's defaults changed (test_mpi_coupled's measured figures)
+    "fluidized-bed": ("fluidized-bed", ["run.t_end=0.02", "dem.dt=2e-6", "fluid.column.dt=2e-4",
+                                        "fluid.column.n_cells=60"]),
     # one grain: one rank owns nothing
     "settling-grain": ("settling-grain", ["run.t_end=0.01"]),
 }

@@ -126,7 +126,7 @@ def test_sheetflow_mini_extended_by_a_restart_on_two_ranks(mpirun, fesed_exe, tm
     numbers. (The run records sampled per chunk, "samples" and "history", follow t_end's chunking and
     are left out of the state comparison, as for serial extended runs.)"""
     cache = tmp_path / "beds"
-    sets = ["--set", SMALL_AREA, "--set", f'particles.bed.cache="{cache}"',
+    sets = ["--set", SMALL_AREA, "--set", f'particles.bed.cache="{cache}"', "--set", "fluid.column.dt=0.000625",
             "--set", "run.output_every=0.00625", "--set", "sheetflow.phases=[0.0, 0.004]",
             "--set", "sheetflow.sample_every=0.00125", "--checkpoint-every", "0.00625"]
     full, cut = tmp_path / "full", tmp_path / "cut"

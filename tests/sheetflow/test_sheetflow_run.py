@@ -53,7 +53,7 @@ def crest(tmp_path_factory, cache, start):
 def test_short_mini_run_writes_summary_snapshots_and_sheetflow_outputs(start, cache):
     out, s = start
     assert s["status"] == "ok" and s["kind"] == "coupled" and s["n_particles"] == 720
-    assert s["coupling_steps"] == 80 and s["coupling"]["substeps"] == 100 and s["dem_steps"] == 8000
+    assert s["coupling_steps"] == 20 and s["coupling"]["substeps"] == 400 and s["dem_steps"] == 8000
     bed = s["bed"]
     assert (bed["n_particles"], bed["n_frozen"], bed["n_mobile"]) == (720, 216, 504) and not bed["from_cache"]
     assert bed["cache_file"].startswith(str(cache)) and 9.0 < bed["y_bed_over_d"] < 11.0  # depth = 10

@@ -17,14 +17,21 @@ Where `lmp` is on PATH (and --no-lammps is not given) the same scene is run with
 Prints one JSON line (and writes it to --json PATH): throughput in particle-steps per second for both
 phases, solid fraction, mean contacts, memory, LAMMPS's figures and the ratios ours / LAMMPS.
 
+Both engines are timed by the wall clock, so on a shared machine a ratio moves with the other jobs' load:
+each run records its cpu_share (CPU seconds / wall seconds / threads; LAMMPS: over its whole run), and
+--repeat N runs fesed and LAMMPS N times in turn and reports the best throughput of each (best of N),
+with every repetition's figures under "repeats".
+
     .venv/bin/python benchmarks/dem_bed.py                       # default 40 x 30 x 20 = 24,800 grains
     .venv/bin/python benchmarks/dem_bed.py --nx 10 --ny 30 --nz 10 --nsettle 40000 --npacked 5000
+    .venv/bin/python benchmarks/dem_bed.py --threads 1 --repeat 3      # best of 3, one thread
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -121,10 +128,13 @@ def run_fesed(nx: int, ny: int, nz: int, nsettle: int, npacked: int, threads: in
     phases = {}
     for name, steps in (("settle", nsettle), ("packed", npacked)):
         t_before = dict(dem.timers)
+        c0 = time.process_time()
         t0 = time.perf_counter()
         dem.run(steps)
         elapsed = time.perf_counter() - t0
-        phases[name] = {"steps": steps, "seconds": elapsed,
+        cpu = time.process_time() - c0
+        phases[name] = {"steps": steps, "seconds": elapsed, "cpu_seconds": cpu,
+                        "cpu_share": cpu / (elapsed * threads) if elapsed > 0 else None,
                         "timers": _timers_delta(t_before, dict(dem.timers))}
         rate = n * steps / elapsed if elapsed > 0 else float("nan")
         print(f"dem_bed: {name}: {steps} steps of {n} grains in {elapsed:.2f} s = {rate:.4g} "
@@ -159,18 +169,26 @@ def start_lammps(nx: int, ny: int, nz: int, nsettle: int, npacked: int) -> subpr
     script = run_bed_script()
     if shutil.which("lmp") is None or script is None:
         return None
-    return subprocess.Popen(["bash", str(script), str(nsettle), str(npacked), str(nx), str(ny), str(nz)],
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    proc = subprocess.Popen(["bash", str(script), str(nsettle), str(npacked), str(nx), str(ny), str(nz)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.started = (time.perf_counter(), usage.ru_utime + usage.ru_stime)  # for finish_lammps's cpu_share
+    return proc
 
 
 def finish_lammps(proc: subprocess.Popen) -> dict:
     out, err = proc.communicate()
+    wall = time.perf_counter() - proc.started[0]
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = usage.ru_utime + usage.ru_stime - proc.started[1]  # lmp is reaped by run-bed.sh, so it counts
     if proc.returncode != 0:
         raise RuntimeError(f"run-bed.sh failed ({proc.returncode}):\n{err[-4000:]}")
     lines = [ln for ln in out.splitlines() if ln.startswith("{")]
     if not lines:
         raise RuntimeError(f"run-bed.sh printed no JSON line:\n{out[-4000:]}\n{err[-4000:]}")
-    return json.loads(lines[-1])
+    res = json.loads(lines[-1])
+    res["cpu_share"] = cpu / wall if wall > 0 else None  # whole run, set-up included (a concurrent run
+    return res                                           # of another child of this process would count)
 
 
 def rel_diff(ours, ref):
@@ -192,6 +210,27 @@ def compare(ours: dict, lammps: dict | None) -> dict:
     return res
 
 
+RATES = ("settle_particle_steps_per_s", "packed_particle_steps_per_s")
+
+
+def _headline(r: dict) -> dict:
+    keys = (*RATES, "solid_fraction", "mean_contacts", "threads")
+    out = {k: r[k] for k in keys}
+    if "phases" in r:
+        out["cpu_share"] = {p: v.get("cpu_share") for p, v in r["phases"].items()}
+    return out
+
+
+def best_of(results: list[dict]) -> dict:
+    """The first result with each phase's throughput replaced by the best over all (the physics of a
+    deterministic engine is the same in every repetition; "phases" stays the first one's)."""
+    best = dict(results[0])
+    for key in RATES:
+        vals = [r[key] for r in results if r.get(key)]
+        best[key] = max(vals) if vals else best.get(key)
+    return best
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -203,27 +242,35 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", default="1,2",
                     help="comma-separated thread counts of fesed's DEM; the first gives the headline figures "
                          "and ratios (LAMMPS: 1 rank), the others are reported under 'by_threads'")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="run fesed and LAMMPS this many times in turn; report the best throughput of each")
     ap.add_argument("--json", type=Path, help="also write the JSON result here")
     ap.add_argument("--no-lammps", action="store_true", help="do not run LAMMPS even where lmp exists")
     a = ap.parse_args(argv)
 
     counts = [int(t) for t in str(a.threads).split(",") if t.strip()]
-    runs = [run_fesed(a.nx, a.ny, a.nz, a.nsettle, a.npacked, t) for t in counts]
+    reps = []
+    for _ in range(max(a.repeat, 1)):
+        runs = [run_fesed(a.nx, a.ny, a.nz, a.nsettle, a.npacked, t) for t in counts]
+        lammps = None
+        if not a.no_lammps:
+            proc = start_lammps(a.nx, a.ny, a.nz, a.nsettle, a.npacked)   # after ours: no competing for cores
+            if proc is None:
+                print("dem_bed: lmp or ../shared/peers/lammps/run-bed.sh not found; no LAMMPS comparison",
+                      file=sys.stderr)
+            else:
+                print("dem_bed: running LAMMPS (run-bed.sh)", file=sys.stderr, flush=True)
+                lammps = finish_lammps(proc)
+                lammps.setdefault("threads", 1)
+        reps.append((runs, lammps))
+    runs = [best_of([rep[0][c] for rep in reps]) for c in range(len(counts))]
+    lammps = best_of([rep[1] for rep in reps]) if reps[0][1] is not None else None
     ours = runs[0]
-    lammps = None
-    if not a.no_lammps:
-        proc = start_lammps(a.nx, a.ny, a.nz, a.nsettle, a.npacked)   # after ours: no competing for cores
-        if proc is None:
-            print("dem_bed: lmp or ../shared/peers/lammps/run-bed.sh not found; no LAMMPS comparison",
-                  file=sys.stderr)
-        else:
-            print("dem_bed: running LAMMPS (run-bed.sh)", file=sys.stderr, flush=True)
-            lammps = finish_lammps(proc)
-            lammps.setdefault("threads", 1)
     res = compare(ours, lammps)
-    res["by_threads"] = {str(r["threads"]): compare({k: r[k] for k in (
-        "settle_particle_steps_per_s", "packed_particle_steps_per_s", "solid_fraction", "mean_contacts",
-        "threads")}, lammps) for r in runs}
+    res["by_threads"] = {str(r["threads"]): compare(_headline(r), lammps) for r in runs}
+    res["best_of"] = len(reps)
+    res["repeats"] = [{"by_threads": {str(r["threads"]): compare(_headline(r), lm) for r in rs}, "lammps": lm}
+                      for rs, lm in reps]
     line = json.dumps(res, allow_nan=True)
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)

@@ -25,14 +25,14 @@ FAST = dict(NB, fastmath=True, error_model="numpy")
 
 
 @numba.njit(inline="always", **FAST)
-def spring_dashpot(d0, d1, d2, r, overlap, vr0, vr1, vr2, wr0, wr1, wr2, gamma_n, kn, kt, ratio_t, mu,
-                   dt, shear, k, tangential):
-    """Force on particle i from the contact (returns fx, fy, fz, tx, ty, tz with torque t = n x F_t).
+def spring_dashpot(d0, d1, d2, r, overlap, vr0, vr1, vr2, wr0, wr1, wr2, gamma_n, kn, kt, kt_inv, ratio_t, mu,
+                   dt, s0, s1, s2, tangential):
+    """Force on particle i from the contact: (fx, fy, fz, tx, ty, tz, s0, s1, s2), torque t = n x F_t, and
+    the contact's tangential displacement (s0, s1, s2) updated from the one passed in.
 
     (d0, d1, d2) = x_i - x_j (or centre minus wall point) of length r; vr = v_i - v_j; wr = r_i omega_i +
-    r_j omega_j; gamma_n: normal dashpot [kg/s]. shear[k] is this contact's tangential displacement,
-    updated in place. The torque on
-    particle i is -r_i * t and on particle j -r_j * t.
+    r_j omega_j; gamma_n: normal dashpot [kg/s]; kt_inv = 1 / kt (0 for kt = 0). The torque on particle i
+    is -r_i * t and on particle j -r_j * t. Branch-free (selects), so that a loop over contacts vectorizes.
     """
     rinv = 1.0 / r
     n0 = d0 * rinv
@@ -44,14 +44,11 @@ def spring_dashpot(d0, d1, d2, r, overlap, vr0, vr1, vr2, wr0, wr1, wr2, gamma_n
     fy = fn * n1
     fz = fn * n2
     if not tangential:
-        return fx, fy, fz, 0.0, 0.0, 0.0
+        return fx, fy, fz, 0.0, 0.0, 0.0, s0, s1, s2
     # relative velocity at the contact point, tangential part: v_r - v_n n - (r_i w_i + r_j w_j) x n
     vt0 = vr0 - vn * n0 - (wr1 * n2 - wr2 * n1)
     vt1 = vr1 - vn * n1 - (wr2 * n0 - wr0 * n2)
     vt2 = vr2 - vn * n2 - (wr0 * n1 - wr1 * n0)
-    s0 = shear[k, 0]
-    s1 = shear[k, 1]
-    s2 = shear[k, 2]
     # keep the stored spring in the current tangent plane as the pair rotates (projection, as LAMMPS
     # gran/hooke/history; restoring the length costs 15% of the kernel for a second-order effect)
     sn = s0 * n0 + s1 * n1 + s2 * n2
@@ -67,135 +64,211 @@ def spring_dashpot(d0, d1, d2, r, overlap, vr0, vr1, vr2, wr0, wr1, wr2, gamma_n
     ft2 = -(kt * s2 + gamma_t * vt2)
     ft_sq = ft0 * ft0 + ft1 * ft1 + ft2 * ft2
     fmax = mu * abs(fn)
-    if ft_sq > fmax * fmax:  # sliding (compared squared: no root for sticking contacts)
-        ft = math.sqrt(ft_sq)
-        if ft > 0.0:
-            c = fmax / ft
-            ft0 *= c
-            ft1 *= c
-            ft2 *= c
-            if kt > 0.0:
-                # spring length consistent with the sliding force: -k_t xi - gamma_t v_t = F_t
-                s0 = -(ft0 + gamma_t * vt0) / kt
-                s1 = -(ft1 + gamma_t * vt1) / kt
-                s2 = -(ft2 + gamma_t * vt2) / kt
-    shear[k, 0] = s0
-    shear[k, 1] = s1
-    shear[k, 2] = s2
+    slide = ft_sq > fmax * fmax  # Coulomb's limit (ft_sq > 0 then)
+    c = fmax / math.sqrt(ft_sq if slide else 1.0)
+    c = c if slide else 1.0
+    ft0 *= c
+    ft1 *= c
+    ft2 *= c
+    # sliding: the spring length consistent with the sliding force, -k_t xi - gamma_t v_t = F_t
+    reset = slide & (kt > 0.0)
+    s0 = -(ft0 + gamma_t * vt0) * kt_inv if reset else s0
+    s1 = -(ft1 + gamma_t * vt1) * kt_inv if reset else s1
+    s2 = -(ft2 + gamma_t * vt2) * kt_inv if reset else s2
     tx = n1 * ft2 - n2 * ft1
     ty = n2 * ft0 - n0 * ft2
     tz = n0 * ft1 - n1 * ft0
-    return fx + ft0, fy + ft1, fz + ft2, tx, ty, tz
+    return fx + ft0, fy + ft1, fz + ft2, tx, ty, tz, s0, s1, s2
+
+
+# The pair kernel works on blocks of BLOCK touching list entries: pass 1 over the entries collects them,
+# the block is gathered into one flat structure-of-arrays scratch, the contact law runs over the whole block
+# as one branch-free loop of fixed length, which LLVM vectorizes (the square roots and divisions were the
+# bottleneck of the scalar loop), and the forces are scattered back. Padding lanes repeat lane 0, so every
+# contact takes the same vector instructions: the two copies of an owned-ghost pair stay exact negatives.
+# The scratch is one flat array: LLVM does not vectorize over the rows of a 2-d one (unknown row stride).
+BLOCK = 64
+(_DX, _DY, _DZ, _RSUM, _RI, _RJ, _GAMMA, _VX, _VY, _VZ, _WX, _WY, _WZ, _SX, _SY, _SZ, _FX, _FY, _FZ,
+ _TIX, _TIY, _TIZ, _TJX, _TJY, _TJZ) = (BLOCK * c for c in range(25))
+NFIELD = 25
+_GATHERED = 16  # fields _DX.._SZ are the law's inputs
 
 
 @numba.njit(**FAST)
-def pair_forces_rows(row0, row1, n, x, v, omega, radius, inv_mass, frozen, start, nbr, shear,
-                     kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, buf, f, tq):
+def _block_law_tangential(S, kn, kt, kt_inv, ratio_t, mu, dt):
+    for q in range(BLOCK):
+        d0 = S[_DX + q]
+        d1 = S[_DY + q]
+        d2 = S[_DZ + q]
+        r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        fx, fy, fz, tx, ty, tz, s0, s1, s2 = spring_dashpot(
+            d0, d1, d2, r, S[_RSUM + q] - r, S[_VX + q], S[_VY + q], S[_VZ + q], S[_WX + q], S[_WY + q],
+            S[_WZ + q], S[_GAMMA + q], kn, kt, kt_inv, ratio_t, mu, dt, S[_SX + q], S[_SY + q], S[_SZ + q],
+            True)
+        S[_FX + q] = fx
+        S[_FY + q] = fy
+        S[_FZ + q] = fz
+        ri = S[_RI + q]
+        rj = S[_RJ + q]
+        S[_TIX + q] = -ri * tx
+        S[_TIY + q] = -ri * ty
+        S[_TIZ + q] = -ri * tz
+        S[_TJX + q] = -rj * tx
+        S[_TJY + q] = -rj * ty
+        S[_TJZ + q] = -rj * tz
+        S[_SX + q] = s0
+        S[_SY + q] = s1
+        S[_SZ + q] = s2
+
+
+@numba.njit(**FAST)
+def _block_law_normal(S, kn):
+    for q in range(BLOCK):
+        d0 = S[_DX + q]
+        d1 = S[_DY + q]
+        d2 = S[_DZ + q]
+        r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        fx, fy, fz, tx, ty, tz, s0, s1, s2 = spring_dashpot(
+            d0, d1, d2, r, S[_RSUM + q] - r, S[_VX + q], S[_VY + q], S[_VZ + q], 0.0, 0.0, 0.0, S[_GAMMA + q],
+            kn, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, False)
+        S[_FX + q] = fx
+        S[_FY + q] = fy
+        S[_FZ + q] = fz
+
+
+@numba.njit(**FAST)
+def _block_forces(S, P, m, n, x, v, omega, radius, inv_mass, rowi, nbr, shear, kn, kt, kt_inv, ratio_t, mu,
+                  dt, c_damp, gamma_pair, gamma_frozen, inv_mass_mono, tangential, f, tq):
+    """The contact forces of the m (<= BLOCK) list entries P[2 BLOCK:2 BLOCK + m] added into f, tq."""
+    for q in range(m):
+        k = P[2 * BLOCK + q]
+        i = np.uint64(rowi[k])  # unsigned indices: no negative-index wraparound code
+        j = np.uint64(nbr[k])
+        P[q] = i
+        P[BLOCK + q] = j
+        S[_DX + q] = x[i, 0] - x[j, 0]
+        S[_DY + q] = x[i, 1] - x[j, 1]
+        S[_DZ + q] = x[i, 2] - x[j, 2]
+        ri = radius[i]
+        rj = radius[j]
+        S[_RSUM + q] = ri + rj
+        S[_RI + q] = ri
+        S[_RJ + q] = rj
+        # frozen grains carry inv_mass = 0, so m_eff is the mobile partner's mass for them
+        inv_sum = inv_mass[i] + inv_mass[j]
+        if inv_mass_mono is None:
+            S[_GAMMA + q] = inv_sum
+        else:
+            S[_GAMMA + q] = gamma_pair if inv_sum > 1.5 * inv_mass_mono else gamma_frozen
+        S[_VX + q] = v[i, 0] - v[j, 0]
+        S[_VY + q] = v[i, 1] - v[j, 1]
+        S[_VZ + q] = v[i, 2] - v[j, 2]
+        if tangential:
+            S[_WX + q] = ri * omega[i, 0] + rj * omega[j, 0]
+            S[_WY + q] = ri * omega[i, 1] + rj * omega[j, 1]
+            S[_WZ + q] = ri * omega[i, 2] + rj * omega[j, 2]
+            S[_SX + q] = shear[k, 0]
+            S[_SY + q] = shear[k, 1]
+            S[_SZ + q] = shear[k, 2]
+    for c in range(_GATHERED):
+        for q in range(m, BLOCK):
+            S[c * BLOCK + q] = S[c * BLOCK]
+    if inv_mass_mono is None:
+        for q in range(BLOCK):
+            S[_GAMMA + q] = c_damp / math.sqrt(S[_GAMMA + q])
+    if tangential:
+        _block_law_tangential(S, kn, kt, kt_inv, ratio_t, mu, dt)
+    else:
+        _block_law_normal(S, kn)
+    nu = np.uint64(n)
+    for q in range(m):
+        i = P[q]
+        j = P[BLOCK + q]
+        f[i, 0] += S[_FX + q]
+        f[i, 1] += S[_FY + q]
+        f[i, 2] += S[_FZ + q]
+        if j < nu:
+            f[j, 0] -= S[_FX + q]
+            f[j, 1] -= S[_FY + q]
+            f[j, 2] -= S[_FZ + q]
+        if tangential:
+            k = P[2 * BLOCK + q]
+            shear[k, 0] = S[_SX + q]
+            shear[k, 1] = S[_SY + q]
+            shear[k, 2] = S[_SZ + q]
+            tq[i, 0] += S[_TIX + q]
+            tq[i, 1] += S[_TIY + q]
+            tq[i, 2] += S[_TIZ + q]
+            if j < nu:
+                tq[j, 0] += S[_TJX + q]
+                tq[j, 1] += S[_TJY + q]
+                tq[j, 2] += S[_TJZ + q]
+
+
+@numba.njit(**FAST)
+def pair_forces_rows(row0, row1, n, x, v, omega, radius, inv_mass, frozen, start, nbr, rowi, shear,
+                     kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, f, tq):
     """Add the contact forces of list rows row0..row1-1 into f, tq (owned rows only, newton on for
     owned pairs). Entries out of contact get their history cleared.
 
+    rowi: the row of each list entry (neighbor.entry_rows), so that pass 1 is one flat loop over the
+    entries (a loop per row of ~5 entries mispredicts its exit at nearly every row).
     inv_mass_mono: None, or the inverse mass [1/kg] shared by every mobile grain; then the dashpot of a
     pair takes one of two precomputed values instead of a division and a square root per contact (None
-    compiles a separate specialisation in which the other branch is pruned: both would be evaluated
-    as a select otherwise, and the divider is this kernel's bottleneck).
-    buf: int64 scratch at least as long as the longest row (allocating it here costs 6% of the kernel)."""
+    compiles a separate specialisation in which the other branch is pruned)."""
+    S = np.empty(NFIELD * BLOCK)
+    P = np.empty(3 * BLOCK, np.uint64)
     c_damp = 2.0 * zeta * math.sqrt(kn)
     gamma_pair = 0.0
     gamma_frozen = 0.0
     if inv_mass_mono is not None:
         gamma_pair = c_damp * math.sqrt(0.5 / inv_mass_mono)
         gamma_frozen = c_damp * math.sqrt(1.0 / inv_mass_mono)
-    for i in range(row0, row1):
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
-        ri = radius[i]
-        # Pass 1, branch-free: collect the touching entries and clear the history of the others. About
-        # half the entries of a packed bed touch, so a branch here would be mispredicted half the time.
-        m = 0
-        for k in range(start[i], start[i + 1]):
-            j = nbr[k]
-            d0 = xi0 - x[j, 0]
-            d1 = xi1 - x[j, 1]
-            d2 = xi2 - x[j, 2]
-            rsum = ri + radius[j]
-            touch = d0 * d0 + d1 * d1 + d2 * d2 < rsum * rsum
-            buf[m] = k
-            m += touch
-            if tangential:
-                keep = 1.0 if touch else 0.0
-                shear[k, 0] *= keep
-                shear[k, 1] *= keep
-                shear[k, 2] *= keep
-        # Pass 2: the contact law on the touching entries. Row sums stay in registers: the stores into
-        # f[j] could alias f[i] for the compiler.
-        fi0 = 0.0
-        fi1 = 0.0
-        fi2 = 0.0
-        ti0 = 0.0
-        ti1 = 0.0
-        ti2 = 0.0
-        for q in range(m):
-            k = buf[q]
-            j = nbr[k]
-            d0 = xi0 - x[j, 0]
-            d1 = xi1 - x[j, 1]
-            d2 = xi2 - x[j, 2]
-            rj = radius[j]
-            rsum = ri + rj
-            r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            # frozen grains carry inv_mass = 0, so m_eff is the mobile partner's mass for them
-            inv_sum = inv_mass[i] + inv_mass[j]
-            if inv_mass_mono is None:
-                gamma_n = c_damp / math.sqrt(inv_sum)
-            else:
-                gamma_n = gamma_pair if inv_sum > 1.5 * inv_mass_mono else gamma_frozen
-            wr0 = ri * omega[i, 0] + rj * omega[j, 0]
-            wr1 = ri * omega[i, 1] + rj * omega[j, 1]
-            wr2 = ri * omega[i, 2] + rj * omega[j, 2]
-            fx, fy, fz, tx, ty, tz = spring_dashpot(
-                d0, d1, d2, r, rsum - r, v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2],
-                wr0, wr1, wr2, gamma_n, kn, kt, ratio_t, mu, dt, shear, k, tangential)
-            fi0 += fx
-            fi1 += fy
-            fi2 += fz
-            ti0 += tx
-            ti1 += ty
-            ti2 += tz
-            if j < n:
-                f[j, 0] -= fx
-                f[j, 1] -= fy
-                f[j, 2] -= fz
-                tq[j, 0] -= rj * tx
-                tq[j, 1] -= rj * ty
-                tq[j, 2] -= rj * tz
-        f[i, 0] += fi0
-        f[i, 1] += fi1
-        f[i, 2] += fi2
-        tq[i, 0] -= ri * ti0
-        tq[i, 1] -= ri * ti1
-        tq[i, 2] -= ri * ti2
+    kt_inv = 1.0 / kt if kt > 0.0 else 0.0
+    # Pass 1, branch-free: collect the touching entries and clear the history of the others. About half
+    # the entries of a packed bed touch, so a branch here would be mispredicted half the time.
+    m = 0
+    for k in range(start[row0], start[row1]):
+        i = np.uint64(rowi[k])
+        j = np.uint64(nbr[k])
+        d0 = x[i, 0] - x[j, 0]
+        d1 = x[i, 1] - x[j, 1]
+        d2 = x[i, 2] - x[j, 2]
+        rsum = radius[i] + radius[j]
+        touch = d0 * d0 + d1 * d1 + d2 * d2 < rsum * rsum
+        P[2 * BLOCK + m] = k
+        m += touch
+        if tangential:
+            keep = 1.0 if touch else 0.0
+            shear[k, 0] *= keep
+            shear[k, 1] *= keep
+            shear[k, 2] *= keep
+        if m == BLOCK:
+            _block_forces(S, P, m, n, x, v, omega, radius, inv_mass, rowi, nbr, shear, kn, kt, kt_inv,
+                          ratio_t, mu, dt, c_damp, gamma_pair, gamma_frozen, inv_mass_mono, tangential, f, tq)
+            m = 0
+    if m > 0:
+        _block_forces(S, P, m, n, x, v, omega, radius, inv_mass, rowi, nbr, shear, kn, kt, kt_inv, ratio_t,
+                      mu, dt, c_damp, gamma_pair, gamma_frozen, inv_mass_mono, tangential, f, tq)
 
 
 @numba.njit(parallel=True, **FAST)
-def pair_forces_threaded(bounds, n, x, v, omega, radius, inv_mass, frozen, start, nbr, shear,
-                         kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, rowbuf, f, tq, fbuf, tbuf):
+def pair_forces_threaded(bounds, n, x, v, omega, radius, inv_mass, frozen, start, nbr, rowi, shear,
+                         kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, f, tq, fbuf, tbuf):
     """pair_forces_rows over chunks of rows, one chunk per thread, each into its own buffer
     (owned partners in another chunk would otherwise be written by two threads). Chunk 0 adds into f,
     tq directly; chunk c > 0 into fbuf[c - 1], tbuf[c - 1], summed afterwards by reduce_buffers."""
     for c in numba.prange(bounds.shape[0] - 1):
         if c == 0:
-            pair_forces_rows(bounds[0], bounds[1], n, x, v, omega, radius, inv_mass, frozen, start, nbr,
-                             shear, kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, rowbuf[0],
-                             f, tq)
+            pair_forces_rows(bounds[0], bounds[1], n, x, v, omega, radius, inv_mass, frozen, start, nbr, rowi,
+                             shear, kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, f, tq)
         else:
             fb = fbuf[c - 1]
             tb = tbuf[c - 1]
             fb[:] = 0.0
             tb[:] = 0.0
-            pair_forces_rows(bounds[c], bounds[c + 1], n, x, v, omega, radius, inv_mass, frozen, start,
-                             nbr, shear, kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, rowbuf[c],
-                             fb, tb)
+            pair_forces_rows(bounds[c], bounds[c + 1], n, x, v, omega, radius, inv_mass, frozen, start, nbr,
+                             rowi, shear, kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, fb, tb)
 
 
 @numba.njit(**NB)
@@ -231,6 +304,7 @@ def wall_candidates(n, x, radius, frozen, wall_point, wall_normal, skin):
 def wall_forces(x, v, omega, radius, inv_mass, wall_point, wall_normal, wall_start, wall_items, wall_shear,
                 kn, kt, zeta, ratio_t, mu, dt, tangential, f, tq):
     """Particle-plane contacts with the same law; the wall is fixed and infinitely heavy."""
+    kt_inv = 1.0 / kt if kt > 0.0 else 0.0
     for w in range(wall_point.shape[0]):
         p0 = wall_point[w, 0]
         p1 = wall_point[w, 1]
@@ -250,10 +324,19 @@ def wall_forces(x, v, omega, radius, inv_mass, wall_point, wall_normal, wall_sta
                     hist[i, 2] = 0.0
                 continue
             gamma_n = 2.0 * zeta * math.sqrt(kn / inv_mass[i])
-            fx, fy, fz, tx, ty, tz = spring_dashpot(
+            s0 = s1 = s2 = 0.0
+            if tangential:
+                s0 = hist[i, 0]
+                s1 = hist[i, 1]
+                s2 = hist[i, 2]
+            fx, fy, fz, tx, ty, tz, s0, s1, s2 = spring_dashpot(
                 h * q0, h * q1, h * q2, h, ri - h, v[i, 0], v[i, 1], v[i, 2],
                 ri * omega[i, 0], ri * omega[i, 1], ri * omega[i, 2], gamma_n,
-                kn, kt, ratio_t, mu, dt, hist, i, tangential)
+                kn, kt, kt_inv, ratio_t, mu, dt, s0, s1, s2, tangential)
+            if tangential:
+                hist[i, 0] = s0
+                hist[i, 1] = s1
+                hist[i, 2] = s2
             f[i, 0] += fx
             f[i, 1] += fy
             f[i, 2] += fz

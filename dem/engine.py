@@ -119,6 +119,8 @@ class DEM:
         self.time = 0.0
         self.nsteps = 0
         self.rebuilds = 0
+        self._rowbuf = np.zeros(0, np.int32)
+        self._rows_at = -1  # value of rebuilds when _rowbuf was derived from the list
         self.timers = {p: 0.0 for p in PHASES}
         self._rebuild()
         self._reset_forces()
@@ -183,10 +185,8 @@ class DEM:
         self._x_build[:] = self._x[:n]
         self._wall_start, self._wall_items = ck.wall_candidates(n, self._x, self._radius, self._frozen,
                                                                 self._wall_point, self._wall_normal, self.skin)
-        self._rowbuf = np.empty((self.threads, int(np.diff(self._start).max()) if n else 0), np.int64)
-        self._bounds = np.searchsorted(self._start, np.linspace(0, self._nbr.shape[0], self.threads + 1))
-        self._bounds[0], self._bounds[-1] = 0, n
         self.rebuilds += 1
+        self._list_rows()
 
     # ---------------------------------------------------------------- time step
     # Hooks of the time loop that an MPI subdomain (decomposition.DistributedDEM) replaces: the rebuild
@@ -215,18 +215,28 @@ class DEM:
     def _reset_forces(self):
         ck.body_forces(self.n, self._inv_mass, self._frozen, self.gravity, *self._external(), self.f, self.tq)
 
+    def _list_rows(self):
+        """What the pair kernel derives from the Verlet list: the row of each entry (_rowbuf) and the rows
+        of each thread's chunk (_bounds)."""
+        self._rowbuf = nk.entry_rows(self._start)
+        self._rows_at = self.rebuilds
+        self._bounds = np.searchsorted(self._start, np.linspace(0, self._nbr.shape[0], self.threads + 1))
+        self._bounds[0], self._bounds[-1] = 0, self.n
+
     def _compute_forces(self):
         """Contact forces added to f, tq (which hold gravity and the external forces already)."""
+        if self._rows_at != self.rebuilds or self._rowbuf.shape != self._nbr.shape:
+            self._list_rows()  # a subclass's _rebuild (decomposition.DistributedDEM) made a new list
         c = self.contact
         n = self.n
         args = (n, self._x, self._v, self._omega, self._radius, self._inv_mass, self._frozen, self._start,
-                self._nbr, self._shear, c.kn, c.kt_value, c.zeta, c.tangential_damping_ratio, c.friction,
-                self.dt, self.tangential, self._inv_mass_mono)
+                self._nbr, self._rowbuf, self._shear, c.kn, c.kt_value, c.zeta, c.tangential_damping_ratio,
+                c.friction, self.dt, self.tangential, self._inv_mass_mono)
         if self.threads > 1:
-            ck.pair_forces_threaded(self._bounds, *args, self._rowbuf, self.f, self.tq, self._fbuf, self._tbuf)
+            ck.pair_forces_threaded(self._bounds, *args, self.f, self.tq, self._fbuf, self._tbuf)
             ck.reduce_buffers(self._fbuf, self._tbuf, self.f, self.tq, n)
         else:
-            ck.pair_forces_rows(0, n, *args, self._rowbuf[0], self.f, self.tq)
+            ck.pair_forces_rows(0, n, *args, self.f, self.tq)
 
     def _integration_state(self):
         return (self.n, self.dt, self._x, self._v, self._omega, self.f, self.tq, self._inv_mass, self._radius,
@@ -334,9 +344,7 @@ class DEM:
         # per-thread scratch and row bounds follow from the list and this engine's thread count
         self._fbuf = np.zeros((max(self.threads - 1, 0), n, 3))
         self._tbuf = np.zeros((max(self.threads - 1, 0), n, 3))
-        self._rowbuf = np.empty((self.threads, int(np.diff(self._start).max()) if n else 0), np.int64)
-        self._bounds = np.searchsorted(self._start, np.linspace(0, self._nbr.shape[0], self.threads + 1))
-        self._bounds[0], self._bounds[-1] = 0, n
+        self._list_rows()
 
     # ---------------------------------------------------------------- views and measurements
     x = property(lambda self: self._x[: self.n], doc="positions [m] (N, 3)")
@@ -431,7 +439,7 @@ class DEM:
         ext = () if self._f_ext is None else (self._f_ext, self._t_ext)
         owned = sum(a.nbytes for a in (self.f, self.tq, *ext, self._x_build, self._v_half, self._w_half,
                                        self._wall_shear, self._fbuf, self._tbuf, self._start))
-        lists = self._nbr.nbytes + self._shear.nbytes
+        lists = self._nbr.nbytes + self._rowbuf.nbytes + self._shear.nbytes
         total = rows + owned + lists
         ncontact = int(self.contact_counts().sum() // 2) if self.n else 0
         return {"total": int(total), "rows": int(rows), "per_particle_arrays": int(owned),

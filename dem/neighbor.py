@@ -196,6 +196,17 @@ def build_half_list(x, radius, frozen, n, m, skin, cell_size, include_frozen_pai
 
 
 @numba.njit(**NB)
+def entry_rows(start):
+    """The row of every entry of a CSR list (int32, as nbr): the pair kernel loops over entries, not rows."""
+    n = start.shape[0] - 1
+    rows = np.empty(start[n], np.int32)
+    for i in range(n):
+        for k in range(start[i], start[i + 1]):
+            rows[k] = i
+    return rows
+
+
+@numba.njit(**NB)
 def transfer_history(n, ids, src, start_old, partner_old, shear_old, start, nbr, shear):
     """Carry tangential displacements from the old list to the new one, matching pairs by particle id.
 

@@ -157,3 +157,80 @@ def test_two_threads_give_the_serial_forces():
     assert len(one.contacts().i) > 50
     np.testing.assert_allclose(two.x, one.x, rtol=0, atol=1e-12 * D)
     np.testing.assert_allclose(two.force, one.force, rtol=1e-6, atol=1e-9 * KN * D)
+
+
+def _entry_by_entry(dem):
+    """Contact forces, torques and new histories of one force evaluation, computed list entry by list entry
+    with the scalar contact law (the blocked, vectorized pair kernel must give the same)."""
+    from fesed.dem.contact import spring_dashpot
+
+    law, c, n = spring_dashpot.py_func, dem.contact, dem.n
+    x, v, w, r, inv_m = dem._x, dem._v, dem._omega, dem._radius, dem._inv_mass
+    f, tq, shear = np.zeros((n, 3)), np.zeros((n, 3)), dem._shear.copy()
+    kt, touching, sliding = c.kt_value, 0, 0
+    for i in range(n):
+        for k in range(dem._start[i], dem._start[i + 1]):
+            j = dem._nbr[k]
+            d = x[i] - x[j]
+            dist, rsum = np.linalg.norm(d), r[i] + r[j]
+            if dist >= rsum:
+                shear[k] = 0.0
+                continue
+            touching += 1
+            gamma = 2 * c.zeta * math.sqrt(c.kn / (inv_m[i] + inv_m[j]))
+            wr = r[i] * w[i] + r[j] * w[j]
+            *force, tx, ty, tz, s0, s1, s2 = law(*d, dist, rsum - dist, *(v[i] - v[j]), *wr, gamma, c.kn, kt,
+                                                 1 / kt, c.tangential_damping_ratio, c.friction, dem.dt,
+                                                 *shear[k], True)
+            shear[k] = s0, s1, s2
+            fn = np.dot(force, d) / dist
+            sliding += np.linalg.norm(force - fn * d / dist) > (1 - 1e-9) * c.friction * abs(fn)
+            f[i] += force
+            tq[i] -= r[i] * np.array([tx, ty, tz])
+            if j < n:
+                f[j] -= force
+                tq[j] -= r[j] * np.array([tx, ty, tz])
+    return f, tq, shear, touching, sliding
+
+
+@pytest.mark.parametrize("scene", ["big-grain", "mono-lattice"])
+def test_blocked_pair_kernel_matches_the_contact_law_entry_by_entry(scene):
+    """Rows longer than a block (a big grain touched by 90 small ones), many blocks, periodic images,
+    frozen grains, sliding and sticking contacts: every force, torque and history as the scalar law gives."""
+    rng = np.random.default_rng(3)
+    if scene == "big-grain":  # polydisperse: the dashpot from each pair's masses
+        k = np.arange(90) + 0.5
+        polar, azim = np.arccos(1 - 2 * k / 90), np.pi * (1 + 5**0.5) * k
+        shell = np.stack([np.sin(polar) * np.cos(azim), np.cos(polar), np.sin(polar) * np.sin(azim)], -1)
+        centre = np.array([1.0, 6.0, 6.0]) * D  # near the periodic x face: images touch the big grain
+        x = np.vstack([centre, centre + 2.97 * D * shell])
+        r = np.r_[2.5 * D, np.full(90, D / 2)]
+        L = 12 * D
+    else:  # one mass: the dashpot's two precomputed values
+        L = 6 * 0.98 * D
+        g = (np.arange(6) + 0.5) * 0.98 * D
+        x = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+        x += rng.uniform(-0.02, 0.02, x.shape) * D
+        r = np.full(216, D / 2)
+    frozen = np.zeros(len(x), bool)
+    frozen[1:len(x):17] = True
+    v = np.where(frozen[:, None], 0.0, rng.normal(0, 0.3, x.shape))
+    w = np.where(frozen[:, None], 0.0, rng.normal(0, 0.3 / D, x.shape))
+    dem = DEM(x, r, RHO, (0, 0, 0), (L,) * 3, (True, False, True), contact=ContactParams(KN, 0.3, 0.4), dt=DT,
+              skin=0.2 * D, v=v, omega=w, frozen=frozen)
+    dem.run(3)  # contact histories
+    dem.refresh_ghosts()
+    f_ref, tq_ref, shear_ref, touching, sliding = _entry_by_entry(dem)
+    assert (dem._nbr >= dem.n).any()
+    if scene == "big-grain":
+        assert touching > 64 and np.diff(dem._start).max() > 64
+    else:
+        assert touching > 3 * 64
+    dem.f[:] = 0.0
+    dem.tq[:] = 0.0
+    dem._compute_forces()
+    fs, ts = np.abs(f_ref).max(), np.abs(tq_ref).max()
+    np.testing.assert_allclose(dem.f, f_ref, rtol=0, atol=1e-12 * fs)
+    np.testing.assert_allclose(dem.tq, tq_ref, rtol=0, atol=1e-12 * ts)
+    np.testing.assert_allclose(dem._shear, shear_ref, rtol=0, atol=1e-12 * np.abs(shear_ref).max())
+    assert 0 < sliding < touching  # both sides of the Coulomb limit

@@ -544,10 +544,8 @@ class DistributedDEM(DEM):
         self._x_build = self._x[:n].copy()
         self._wall_start, self._wall_items = ck.wall_candidates(
             n, self._x, self._radius, self._frozen, self._wall_point, self._wall_normal, self.skin)
-        self._rowbuf = np.empty((self.threads, int(np.diff(self._start).max()) if n else 0), np.int64)
-        self._bounds = np.searchsorted(self._start, np.linspace(0, self._nbr.shape[0], self.threads + 1))
-        self._bounds[0], self._bounds[-1] = 0, n
         self.rebuilds += 1
+        self._list_rows()
 
     # ------------------------------------------------------------ time-loop hooks
     def _must_rebuild(self, dmax2) -> bool:

@@ -105,7 +105,7 @@ def build_simulation(scene: Scene, particles: dict | None = None, comm=None):
 
     cfg = fluid_config(scene.fluid)
     dom = scene.domain
-    engine = None
+    cuts = None
     if scene.fluid.mode != "column":
         from fesed.fluid import VANSChannel
         from fesed.fluid.mesh import x_slab_partition
@@ -113,13 +113,11 @@ def build_simulation(scene: Scene, particles: dict | None = None, comm=None):
         with x_slab_partition(ghost_width=scene.dem.skin):
             channel = VANSChannel(cfg, comm=comm if comm is not None else _world(), eps_f=True,
                                   particle_flux=True, force=True)
-        cuts = channel.domain.x_cuts
-        if comm is not None and comm.Get_size() > 1:
-            engine = _FixedSlabEngine(comm, cuts[1:-1])
-            comm = None  # (the engine carries it)
+        if channel.domain.x_cuts is not None:  # (several ranks) the DEM's slabs are the mesh's
+            cuts = channel.domain.x_cuts[1:-1]
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="DEM time step")
-        dem = build_dem(scene, engine=engine, particles=particles, comm=comm)
+        dem = build_dem(scene, particles=particles, comm=comm, cuts=cuts)
     if scene.fluid.mode == "column":
         from fesed.column import ColumnSolver
 
@@ -137,22 +135,6 @@ def _world():
     from mpi4py import MPI
 
     return MPI.COMM_WORLD
-
-
-class _FixedSlabEngine:
-    """``fesed.dem`` for :func:`fesed.dem_scene.build_dem`, its ``DEM`` the ``DistributedDEM`` over comm with
-    the fixed slab cuts of the channel mesh (no rebalancing)."""
-
-    def __init__(self, comm, cuts):
-        import importlib
-        from functools import partial
-
-        self._module = importlib.import_module("fesed.dem")
-        dist = importlib.import_module("fesed.dem.decomposition").DistributedDEM
-        self.DEM = partial(dist, comm=comm, cuts=np.asarray(cuts, dtype=float))
-
-    def __getattr__(self, name):
-        return getattr(self._module, name)
 
 
 def _fluid_velocity(fluid):

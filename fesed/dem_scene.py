@@ -89,17 +89,20 @@ def _needs_buoyancy_force(scene: Scene) -> bool:
     return scene.body.buoyancy_density > 0 and p.lattice is None and len({s.density for s in p.list}) > 1
 
 
-def build_dem(scene: Scene, engine: ModuleType | None = None, particles: dict | None = None, comm=None):
+def build_dem(scene: Scene, engine: ModuleType | None = None, particles: dict | None = None, comm=None,
+              cuts=None):
     """A ``fesed.dem.DEM`` holding the scene's initial particles (or ``particles``, arrays as
     :func:`initial_particles` returns them), walls, contact law and body forces; with ``comm`` (an mpi4py
     communicator of several ranks) the ``fesed.dem.decomposition.DistributedDEM`` of this rank's slab
-    (every rank passes the same global particles)."""
+    (every rank passes the same global particles), its inner slab cuts fixed at ``cuts`` [m] if given
+    (no rebalancing: the coupled channel's mesh slabs)."""
     eng = _engine(engine)
     make = eng.DEM
     if comm is not None:
         from functools import partial
 
-        make = partial(importlib.import_module("fesed.dem.decomposition").DistributedDEM, comm=comm)
+        fixed = {} if cuts is None else {"cuts": np.asarray(cuts, dtype=float)}
+        make = partial(importlib.import_module("fesed.dem.decomposition").DistributedDEM, comm=comm, **fixed)
     parts = initial_particles(scene, eng) if particles is None else particles
     c, dom, density = scene.contact, scene.domain, parts["density"]
     contact = eng.ContactParams(

@@ -2,20 +2,12 @@
 results (one snapshot series written by rank 0, particles sorted by id, the summary with an "mpi" block)."""
 from __future__ import annotations
 
-import json
-
 import meshio
 import numpy as np
 
+from cli_runs import run_scene
+
 D = 2.7e-4
-
-
-def run_scene(mpirun, fesed_exe, out, nranks, scene, *sets, timeout=180.0):
-    args = [fesed_exe, "run", scene, "--out", str(out), "--no-progress"]
-    for s in sets:
-        args += ["--set", s]
-    proc = mpirun(nranks, args, timeout=timeout)
-    return json.loads((out / "summary.json").read_text()), proc
 
 
 def snapshot(out, k):

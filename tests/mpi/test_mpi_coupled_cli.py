@@ -1,7 +1,6 @@
 """`mpirun -n 2 fesed run SCENE` for the coupled 1DV column scenes against `fesed run SCENE` (1 rank): the
 slab-decomposed DEM with the column on every rank (fesed.coupling), outputs from rank 0 (fesed.coupled_run,
 fesed.sheetflow_run, fesed.sheetflow_output).
-
 Agreement. settling-grain (one grain: one pair sum, no reordering) is the serial run bit for bit. With many
 grains the two runs differ by round-off that grows: a grain's pair forces are summed in another order on
 two ranks, and the deposits of the two ranks are added before the filter (tests/mpi/test_mpi_dem.py,
@@ -19,22 +18,15 @@ double-counted deposit or a grain in the wrong place gives in one step (1e-3 and
 from __future__ import annotations
 
 import csv
-import json
 
 import meshio
 import numpy as np
 
+from cli_runs import run_scene
+
 SMALL_AREA = "domain.hi=[0.004780460228890102, 0.075, 0.00276]"  # sheetflow-mini on a quarter: 720 grains
 REL = 1e-9        # integrals over grains and fields: transport rates, profiles, measurements
 GRAIN_REL = 1e-7  # single grains and contacts: velocities, contact forces
-
-
-def run_scene(mpirun, fesed_exe, out, nranks, scene, *sets, timeout=180.0):
-    args = [fesed_exe, "run", scene, "--out", str(out), "--no-progress"]
-    for s in sets:
-        args += ["--set", s]
-    proc = mpirun(nranks, args, timeout=timeout)
-    return json.loads((out / "summary.json").read_text()), proc
 
 
 def snapshots(out):

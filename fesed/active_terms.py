@@ -35,6 +35,7 @@ def active_terms(scene: Scene) -> dict:
         particles=0, gravity=None, drag=None, lift=False, pressure_gradient=False, buoyancy=None,
         added_mass=False, lubrication=False, rotation=False, friction=False, friction_coefficients=None,
         walls=0, averaging=None, implicit_drag=False, velocity_gradient_at_particles=False,
+        dispersion=False,
     )
     if scene.particles is not None:
         ct, body = scene.contact, scene.body
@@ -62,6 +63,7 @@ def active_terms(scene: Scene) -> dict:
             added_mass=c.added_mass,
             lubrication=False,  # FluidForceConfig.lubrication: not a scene key
             implicit_drag=c.implicit_drag,
+            dispersion=c.dispersion,
             velocity_gradient_at_particles=c.lift,
             averaging={
                 "fields": ["eps_s", "eps_f", "particle_flux", "force_density"]
@@ -106,6 +108,8 @@ def format_active_terms(active: dict) -> str:
             on, off = _on_off(active, {"lift": "lift", "pressure_gradient": "pressure gradient",
                                        "added_mass": "added mass", "lubrication": "lubrication"})
             forces += on
+            if active.get("dispersion"):
+                forces.append("turbulent dispersion (Langevin u')")
             if not active["buoyancy"]:
                 off.insert(0, "buoyancy")
             text = "; ".join(forces) + (f"; off: {', '.join(off)}" if off else "")

@@ -92,8 +92,13 @@ def coupling_config(scene: Scene):
         added_mass=c.added_mass,
         gravity=tuple(scene.body.gravity),
     )
+    from fesed.closures.dispersion import TurbulentDispersion
+
     avg = AveragingParams(bandwidth=c.bandwidth, steps=c.averaging_steps, cap=c.eps_s_cap)
-    return CouplingConfig(forces=forces, averaging=avg, threads=c.threads, implicit_drag=c.implicit_drag)
+    dispersion = (TurbulentDispersion(time_scale=c.dispersion_time_scale, seed=c.dispersion_seed)
+                  if c.dispersion else None)
+    return CouplingConfig(forces=forces, averaging=avg, threads=c.threads, implicit_drag=c.implicit_drag,
+                          dispersion=dispersion)
 
 
 def build_simulation(scene: Scene, particles: dict | None = None, comm=None):

@@ -57,6 +57,13 @@ filter (bandwidth b) and the P1-deposit/P2-velocity mismatch, O((b^2 + h^2) d^2u
 equal where u_new is uniform over the filter width. ``implicit_drag_exchange`` holds both, rows (fluid,
 grains), (2, 3) [N], of the last step (zero along the axes not implicit).
 
+Turbulent dispersion (``CouplingConfig(dispersion=TurbulentDispersion())``; RANS fluids, which give
+``turbulence_at_particles(location)``: the 1DV column). After ``at_particles`` each grain's U_f gains the
+fluctuation u' of :mod:`fesed.closures.dispersion` (k and epsilon of the closure in the grain's cell), so
+the drag of the step, its implicit part included, acts on U_f + u'; the fluid's implicit term keeps the
+mean u, so the exchange differs by the sum of K_p u'_x, zero on average. Each grain's normalised
+fluctuation is checkpointed and travels with it between ranks.
+
 MPI: the 1DV column with a slab-decomposed DEM (``fesed.dem.decomposition.DistributedDEM``, one slab of
 grains per rank): every rank holds the whole column (its mesh on COMM_SELF) and its own grains; the deposits
 are summed over the ranks (``Averager.particle_comm``), so every rank solves the same column; forces are
@@ -95,6 +102,7 @@ from dolfinx import fem
 from fesed import dolfinx_compat as compat
 from fesed.averaging import Averager, AveragedFields, AveragingParams, constraint_for_domain, transfer
 from fesed.closures import FluidForceConfig, fluid_forces, total_force
+from fesed.closures.dispersion import TurbulentDispersion, advance_fluctuation, lagrangian_time_scale, noise
 from fesed.interpolate import FieldEvaluator, gradient_to_particle_frame, vector_to_particle_frame
 from fesed.interpolate import vorticity as curl
 from fesed.locate import locator_for_domain, make_locator
@@ -120,6 +128,8 @@ class CouplingConfig:
     feedback: tuple[str, ...] | None = None
     threads: int | None = None
     implicit_drag: bool = False
+    #: stochastic turbulent dispersion of the grains by a RANS fluid (fesed.closures.dispersion); None: off
+    dispersion: TurbulentDispersion | None = None
 
     def __post_init__(self):
         if not isinstance(self.forces, FluidForceConfig):
@@ -132,6 +142,13 @@ class CouplingConfig:
             object.__setattr__(self, "feedback", tuple(self.feedback))
         if self.implicit_drag and self.forces.drag is None:
             raise ValueError("CouplingConfig.implicit_drag needs a drag law in forces")
+        if self.dispersion is not None:
+            if not isinstance(self.dispersion, TurbulentDispersion):
+                raise ValueError(f"CouplingConfig.dispersion = {self.dispersion!r}: expected a "
+                                 f"TurbulentDispersion or None")
+            if self.forces.drag is None:
+                raise ValueError("CouplingConfig.dispersion needs a drag law in forces (u' acts through the "
+                                 "drag)")
 
 
     def feedback_for(self, pressure_model: str) -> tuple[str, ...]:
@@ -250,6 +267,10 @@ class CoupledSimulation:
         self._history = None  # (U_f at the grains, v) of the last step: the added mass's accelerations
         self.implicit_axes: tuple[int, ...] = ()
         self.implicit_drag_exchange = np.zeros((2, 3))  # (fluid, grains) implicit drag forces, last step [N]
+        self._zeta = None  # turbulent dispersion: each grain's normalised fluctuation (n, 3)
+        if config.dispersion is not None and not hasattr(fluid, "turbulence_at_particles"):
+            raise ValueError(f"CouplingConfig.dispersion: {type(fluid).__name__} gives no turbulence at the "
+                             f"grains (a RANS fluid does: the 1DV column; an LES resolves its eddies)")
         if config.implicit_drag:
             if not getattr(fluid, "supports_implicit_drag", False):
                 raise ValueError(f"CouplingConfig.implicit_drag: {type(fluid).__name__} has no implicit drag "
@@ -286,6 +307,8 @@ class CoupledSimulation:
             fluid.step()
         with self._timer("evaluate"):
             at_grains = fluid.at_particles(loc, vorticity=self.config.forces.lift)
+            if self.config.dispersion is not None:
+                at_grains["U_f"] = at_grains["U_f"] + self._fluctuation(loc)
         with self._timer("forces"):
             self.forces = self._fluid_forces(at_grains, outside=loc.cells < 0)
             if implicit:
@@ -313,12 +336,27 @@ class CoupledSimulation:
         carried.update({"force:" + k: v for k, v in self.forces.items()})
         if self._history is not None:
             carried["history:U_f"], carried["history:v"] = self._history
+        if self._zeta is not None:
+            carried["dispersion:zeta"] = self._zeta
         dem.run(self.substeps)
         self.diameter, self.rho_s = carried.pop("diameter"), carried.pop("rho_s")
         self.forces = {k[6:]: carried.pop(k) for k in sorted(carried) if k.startswith("force:")}
         if self._history is not None:
             self._history = (carried.pop("history:U_f"), carried.pop("history:v"))
+        if self._zeta is not None:
+            self._zeta = np.ascontiguousarray(carried.pop("dispersion:zeta"))
         carried.clear()
+
+    def _fluctuation(self, loc) -> np.ndarray:
+        """u' [m/s] (n, 3) each grain sees this step (fesed.closures.dispersion); zero outside the fluid."""
+        disp, n = self.config.dispersion, self.dem.n
+        rank = 0 if self.comm is None else self.comm.Get_rank()
+        if self._zeta is None or len(self._zeta) != n:
+            self._zeta = noise(disp.seed, rank, self.steps, n, stream=1)
+        k, epsilon = self.fluid.turbulence_at_particles(loc)
+        k = np.where(loc.cells < 0, 0.0, k)
+        T_L = lagrangian_time_scale(k, epsilon, disp.time_scale)
+        return advance_fluctuation(self._zeta, k, T_L, self.fluid.dt, noise(disp.seed, rank, self.steps, n))
 
     def _sum_over_ranks(self, value):
         return value if self.comm is None else self.comm.allreduce(value, op=_mpi().SUM)
@@ -421,7 +459,8 @@ class CoupledSimulation:
         each rank's row order) of every rank as the list "ranks" and the DEM's gathered state, on rank 0
         (the fluid, counters and timers are rank 0's: the column is the same on every rank)."""
         grains = {"forces": {k: v.copy() for k, v in self.forces.items()},
-                  "history": None if self._history is None else tuple(a.copy() for a in self._history)}
+                  "history": None if self._history is None else tuple(a.copy() for a in self._history),
+                  "dispersion_zeta": None if self._zeta is None else self._zeta.copy()}
         if self.comm is not None:
             grains.update(diameter=self.diameter.copy(), rho_s=self.rho_s.copy())
             grains = {"ranks": self.comm.gather(grains, root=0)}
@@ -448,6 +487,8 @@ class CoupledSimulation:
         self.forces = {k: np.array(v) for k, v in grains["forces"].items()}
         hist = grains["history"]
         self._history = None if hist is None else tuple(np.array(a) for a in hist)
+        zeta = grains.get("dispersion_zeta")
+        self._zeta = None if zeta is None else np.array(zeta, dtype=float)
         self.implicit_drag_exchange = np.array(state["implicit_drag_exchange"])
         c = state["counters"]
         self.steps, self.n_capped_steps, self.n_outside = c["steps"], c["n_capped_steps"], c["n_outside"]
@@ -599,6 +640,16 @@ class ColumnFluid:
         gp[:, 1] = ev["dpdy"].values(loc, fill=0.0)[:, 0]
         out["eps_f"] = np.ascontiguousarray(ev["eps"].values(loc, fill=1.0)[:, 0])
         return out
+
+    def turbulence_at_particles(self, loc) -> tuple[np.ndarray, np.ndarray]:
+        """k [m^2/s^2] and epsilon [m^2/s^3] of the column's closure at the grains (the value of the cell
+        each grain is in; zero outside the column), for the turbulent dispersion."""
+        k_c, eps_c = self.solver.turbulence_by_cell()
+        cells = np.asarray(loc.cells)
+        inside = cells >= 0
+        k, eps = np.zeros(len(cells)), np.zeros(len(cells))
+        k[inside], eps[inside] = k_c[cells[inside]], eps_c[cells[inside]]
+        return k, eps
 
     def _filtered_u(self, loc) -> np.ndarray:
         """u (its P1 interpolant) smoothed by the Averager's filter, at the grains (grain_velocity =

@@ -62,6 +62,7 @@ from fesed import schema
 from fesed.column.config import CLOSURES, ColumnConfig
 from fesed.column.config import GRAIN_VELOCITIES as COLUMN_GRAIN_VELOCITIES
 from fesed.column.config import MIXING_LENGTHS as COLUMN_MIXING_LENGTHS
+from fesed.column.config import FORCING_CONTROLS as COLUMN_FORCING_CONTROLS
 from fesed.column.config import STARTS as COLUMN_STARTS
 from fesed.fluid.config import ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig, SGSConfig
 from fesed.scene_checks import (
@@ -412,6 +413,13 @@ _COLUMN_METADATA: dict[str, dict[str, Any]] = {
         "fluid's; point differs by O(1) where u changes over the filter width, as across a bed top)",
         "range": str(COLUMN_GRAIN_VELOCITIES),
     },
+    "forcing_control": {
+        "doc": "wave forcing: none (eq. 13 alone; a period-mean offshore current grows from the bed's "
+        "asymmetric friction, -0.03 m/s at the top by the third period of sheetflow-case2-small) or "
+        "free-stream (a uniform pressure-gradient correction, every step, keeps the top velocity on eq. 12 "
+        "to solver tolerance, as a U-tube's piston fixes the free stream)",
+        "range": str(COLUMN_FORCING_CONTROLS),
+    },
     "drag_c3_omega": {
         "doc": "k-omega drag damping: coefficient of the omega sink (0: none; 0.2 is Hsu et al.'s "
         "C3eps = 1.2)",
@@ -670,6 +678,15 @@ class Coupling:
         "dense packing with large fluid steps; 1DV column)",
         default=False,
     )
+    dispersion: bool = param(
+        "stochastic turbulent dispersion: each grain's drag sees a Langevin velocity fluctuation of variance "
+        "2k/3 and time scale C_T k/epsilon from the RANS closure (1DV column; fesed.closures.dispersion)",
+        default=False,
+    )
+    dispersion_time_scale: float = param(
+        "C_T of the dispersion's Lagrangian time scale T_L = C_T k/epsilon", "1", default=0.15, gt=0
+    )
+    dispersion_seed: int = param("seed of the dispersion's reproducible noise", default=0, ge=0)
 
 
 @scene_table

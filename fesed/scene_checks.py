@@ -181,6 +181,11 @@ def _check_coupling(scene: Scene) -> list[str]:
     if c.implicit_drag and fl.mode != "column":
         errs.append("coupling.implicit_drag = true: allowed only with fluid.mode = \"column\" for now "
                     f"(fluid.mode = {fl.mode!r})")
+    if c.dispersion and c.drag == "none":
+        errs.append('coupling.dispersion = true needs a drag law (coupling.drag is "none"): u\' acts through it')
+    if c.dispersion and fl.mode != "column":
+        errs.append("coupling.dispersion = true: allowed only with fluid.mode = \"column\" (a RANS fluid; the "
+                    f"channel's LES resolves its eddies; fluid.mode = {fl.mode!r})")
     if fl.mode == "channel" and c.inflow != 0.0:
         errs.append(f"coupling.inflow = {fmt(c.inflow)} m/s: an inflow needs the 1DV column (fluid.mode = "
                     f'"column"); the channel is closed at the bed')

@@ -9,6 +9,7 @@ CLOSURES = ("laminar", "k-omega", "mixing-length")
 MIXING_LENGTHS = ("van-driest", "bed-integral")
 GRAIN_VELOCITIES = ("point", "filtered")
 STARTS = ("auto", "laminar-periodic", "rest", "wall-law")
+FORCING_CONTROLS = ("none", "free-stream")
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,11 @@ class ColumnConfig:
     #: A int beta (u - U_s) dy (to the P2 -> P1 interpolation); "point" differs from it by O(1) where u
     #: changes over the filter width, as across a bed top
     grain_velocity: str = "point"
+    #: wave forcing: "none" drives the column by eq. 13 alone (open loop: a period-mean current grows,
+    #: offshore, since the bed's friction is larger under the onshore crest); "free-stream" adds to it,
+    #: every step, the uniform pressure gradient that keeps the top velocity on eq. 12 to solver
+    #: tolerance, as the piston of a U-tube (O'Donoghue & Wright 2004) fixes the free stream
+    forcing_control: str = "none"
     #: PETSc option overrides, full names without the dash: prefixes fesed_column_momentum_ (laminar,
     #: mixing length) and fesed_column_komega_ (k-omega), e.g. {"fesed_column_komega_snes_max_it": 80}
     petsc_options: Mapping[str, object] = field(default_factory=dict)
@@ -110,6 +116,10 @@ class ColumnConfig:
             _finite(self, "eps_s_max")
             if not 0.0 < self.eps_s_max <= 1.0:
                 _fail("eps_s_max", self.eps_s_max, "0 < eps_s_max <= 1, or None (the field's maximum)")
+        if self.forcing_control not in FORCING_CONTROLS:
+            _fail("forcing_control", self.forcing_control, " | ".join(FORCING_CONTROLS))
+        if self.forcing_control != "none" and self.period is None:
+            _fail("forcing_control", self.forcing_control, "none without the wave forcing (period None)")
         if self.grain_velocity not in GRAIN_VELOCITIES:
             _fail("grain_velocity", self.grain_velocity, " | ".join(GRAIN_VELOCITIES))
         if not isinstance(self.drag_damping, bool):

@@ -3,7 +3,9 @@
 Algorithm of one ``step()`` (t -> t + dt), BDF2 in time (BDF1 for a first step without history):
 
 1. forcing: (1/rho) dp/dx at t + dt (for the wave, the BDF derivative of u_inf, so the discrete free stream
-   equals eq. 12 at every step and carries no mean current of its own);
+   equals eq. 12 at every step and carries no mean current of its own); with ``forcing_control =
+   "free-stream"`` plus a uniform correction G_c, iterated in step 3 until the new top velocity equals
+   u_inf(t + dt) (the bed's friction, larger under the onshore crest, would otherwise drive a mean current);
 2. wall values: u_tau (mixing length, rough-wall omega) extrapolated from the last two levels;
 3. sub-solve: "laminar" one linear solve (matrix refactorised only when dt, BDF order or eps_f change,
    prefix ``fesed_column_momentum_``); "mixing-length" Newton on u (same prefix); "k-omega" Newton (SNES)
@@ -135,6 +137,8 @@ class ColumnSolver:
         self._dt, self._G, self._u_tau = c(self.dt), c(0.0), c(0.0)
         self._nu, self._rho = c(self.config.nu), c(self.config.rho)  # constants: one compiled form for all
         self._coeffs = (c(1.0), c(1.0), c(0.0))
+        self._G_c = 0.0  # free-stream control: the correction of (1/rho) dp/dx [m/s^2] (last step's)
+        self.control_solves = 0  # extra sub-solves the control took
         self._levels = 0
         self._u_tau_hist = [0.0, 0.0]
 
@@ -181,9 +185,18 @@ class ColumnSolver:
         ds = ufl.Measure("ds", domain=mesh, subdomain_data=self.facet_tags)
         self._form_dudy_bed = fem.form(wall_shear_rate(self.u, ds(BED)))
         self._form_u_top = fem.form(point_value(self.u, ds(TOP)))
+        u_new = ufl.split(self.w)[0] if cfg.closure == "k-omega" else self.w
+        self._form_u_top_new = fem.form(point_value(u_new, ds(TOP)))
         self._form_flux = fem.form(self.u * ufl.dx)
         self._nu_t_expr = (None if self._nu_t_state is None
                            else fem.Expression(self._nu_t_state, np.array([[0.5]])))
+        mid = np.array([[0.5]])
+        if cfg.closure == "k-omega":
+            self._turbulence_exprs = (fem.Expression(k_n, mid), fem.Expression(ufl.exp(W_n), mid))
+        elif self._nu_t_state is not None:
+            self._turbulence_exprs = (self._nu_t_expr, fem.Expression(abs(u_n.dx(0)), mid))
+        else:
+            self._turbulence_exprs = None
 
     def _build_subsolve(self):
         cfg = self.config
@@ -315,6 +328,7 @@ class ColumnSolver:
         out["eps_solved"] = None if self._eps_solved is None else self._eps_solved.copy()
         out["beta_solved"] = None if self._beta_solved is None else self._beta_solved.copy()
         out.update(t=self.t, step_count=self.step_count, levels=self._levels, dt=self.dt,
+                   forcing_correction=self._G_c, control_solves=self.control_solves,
                    u_tau_hist=list(self._u_tau_hist), timings=dict(self.timings),
                    iterations=self._sub.iterations, retries=getattr(self._sub, "retries", 0),
                    assemblies=getattr(self._sub, "assemblies", 0))
@@ -338,6 +352,8 @@ class ColumnSolver:
         self._sub.stale = True
         self.t, self.step_count = float(state["t"]), int(state["step_count"])
         self._levels = int(state["levels"])
+        self._G_c = float(state.get("forcing_correction", 0.0))
+        self.control_solves = int(state.get("control_solves", 0))
         self._u_tau_hist = [float(v) for v in state["u_tau_hist"]]
         self.timings.update(state.get("timings", {}))
         self._sub.iterations = int(state.get("iterations", 0))
@@ -402,7 +418,8 @@ class ColumnSolver:
         coeffs = BDF2 if self._levels >= 2 else BDF1
         for const, a in zip(self._coeffs, coeffs):
             const.value = a
-        self._G.value = self._forcing(coeffs)
+        G_wave = self._forcing(coeffs)
+        self._G.value = G_wave + self._G_c
         self._wall_values()
         if self.l_m is not None:
             self._update_mixing_length()
@@ -420,12 +437,37 @@ class ColumnSolver:
         self.w.x.array[:] = self.w_n.x.array
         try:
             self._sub.solve()
+            if self.config.forcing_control == "free-stream":
+                self._control_free_stream(G_wave, coeffs[0])
         except SubSolveError as err:
             raise ColumnSolverError(self.step_count + 1, self.t, err.field, str(err)) from None
         self._check_and_clip()
         self._shift()
         self.timings["solve"] = self._sub.seconds
         self.timings["step"] += time.perf_counter() - t_start
+
+    def _control_free_stream(self, G_wave: float, a0: float, max_solves: int = 4) -> None:
+        """Correct the uniform forcing until the solved top velocity is u_inf(t + dt) (to 1e-7 of u1 + u2).
+
+        Above the boundary layer a change dG of the uniform (1/rho) dp/dx changes u by -dG dt / a0 (BDF), so
+        that is the update; the top of the column is there, so each re-solve (warm-started) cuts the error by orders.
+        """
+        cfg = self.config
+        target = float(free_stream(self.t + self.dt, cfg.u1, cfg.u2, cfg.period))
+        tol = 1e-7 * self.velocity_scale
+        for _ in range(max_solves):
+            err = target - self.comm.allreduce(fem.assemble_scalar(self._form_u_top_new), op=MPI.SUM)
+            if abs(err) <= tol:
+                return
+            self._G_c -= err * a0 / self.dt
+            self._G.value = G_wave + self._G_c
+            self._sub.solve()
+            self.control_solves += 1
+
+    @property
+    def forcing_correction(self) -> float:
+        """Free-stream control: the correction added to (1/rho) dp/dx in the last step [m/s^2] (0 without)."""
+        return self._G_c
 
     def _check_and_clip(self):
         arr = self.w.x.array
@@ -500,6 +542,21 @@ class ColumnSolver:
     def flow_rate(self) -> float:
         """int_0^H u dy at time t [m^2/s] (collective)."""
         return self.comm.allreduce(fem.assemble_scalar(self._form_flux), op=MPI.SUM)
+
+    def turbulence_by_cell(self) -> tuple[np.ndarray, np.ndarray]:
+        """k [m^2/s^2] and epsilon [m^2/s^3] at time t at the midpoint of every local cell (cell order).
+
+        k-omega: its k and epsilon = beta* k omega (beta* = 0.09); mixing length: local equilibrium,
+        epsilon = nu_t S^2, k = nu_t S / sqrt(0.09) (fesed.closures.dispersion); laminar: zeros."""
+        cells, _ = self._cells_and_midpoints()
+        if self._turbulence_exprs is None:
+            return np.zeros(cells.size), np.zeros(cells.size)
+        a, b = (np.asarray(e.eval(cells), dtype=float).reshape(-1) for e in self._turbulence_exprs)
+        if self.config.closure == "k-omega":
+            k = np.maximum(a, 0.0)
+            return k, WILCOX2006.beta_star * k * b
+        from fesed.closures.dispersion import local_equilibrium_turbulence
+        return local_equilibrium_turbulence(a, b)
 
     def _cells_and_midpoints(self):
         tdim = self.mesh.topology.dim

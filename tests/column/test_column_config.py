@@ -25,6 +25,8 @@ from fesed.column import ColumnConfig, ColumnSolver, ColumnSolverError
     (dict(start="wall-law"), "start"),
     (dict(start="sideways"), "start"),
     (dict(ks=-1e-3), "ks"),
+    (dict(forcing_control="piston"), "forcing_control"),
+    (dict(period=None, dpdx=-1.0, dt=1e-3, forcing_control="free-stream"), "forcing_control"),
 ])
 def test_bad_input_names_the_field(kwargs, field):
     with pytest.raises(ValueError, match=rf"ColumnConfig\.{field} = "):

@@ -52,6 +52,26 @@ CASES = {
         ["unknown key 'coupling.lfit'", "did you mean 'coupling.lift'"],
     ),
     "zero averaging steps": (SG, ["coupling.averaging_steps=0"], ["coupling.averaging_steps = 0"]),
+    "dispersion without a drag law": (
+        SG,
+        ["coupling.dispersion=true", "coupling.drag=none"],
+        ["coupling.dispersion = true needs a drag law"],
+    ),
+    "dispersion time scale zero": (
+        SG,
+        ["coupling.dispersion=true", "coupling.dispersion_time_scale=0"],
+        ["coupling.dispersion_time_scale = 0", "(0, inf)"],
+    ),
+    "dispersion with the LES channel": (
+        "sheetflow-case2",
+        ["coupling.dispersion=true"],
+        ["coupling.dispersion = true: allowed only with fluid.mode = \"column\""],
+    ),
+    "free-stream control without the wave": (
+        SG,
+        ['fluid.column.forcing_control="free-stream"'],
+        ["fluid.column.forcing_control", "none without the wave forcing"],
+    ),
     "output more often than the fluid steps": (
         SG,
         ["run.output_every=1e-4"],

@@ -795,7 +795,7 @@ def active_models(fl: Fluid, cfg: ChannelConfig | ColumnConfig) -> dict:
         "periodic_axes": ["x", "z"],
         "horizontal": "homogeneous (1DV: x and z averaged out)",
         "bed": "smooth" if cfg.ks == 0 else f"rough, ks = {fmt(cfg.ks)} m",
-        "forcing": fl.forcing.kind,
+        "forcing": fl.forcing.kind + (" (free-stream control)" if cfg.forcing_control == "free-stream" else ""),
         "start": cfg.start_state,
     }
 

@@ -615,12 +615,14 @@ class ColumnFluid:
 
     def dpdx(self, t: float) -> float:
         """Driving pressure gradient dp/dx [Pa/m] at t: the config's, or for the wave -rho du_inf/dt (the
-        analytic derivative; the column's own BDF derivative of u_inf differs by O(dt^2))."""
+        analytic derivative; the column's own BDF derivative of u_inf differs by O(dt^2)) plus rho times
+        the free-stream control's correction of the last step (ColumnConfig.forcing_control)."""
         cfg = self.solver.config
         if cfg.period is None:
             return float(cfg.dpdx(t) if callable(cfg.dpdx) else cfg.dpdx)
         w = cfg.omega
-        return -cfg.rho * (cfg.u1 * w * math.cos(w * t) + 2.0 * cfg.u2 * w * math.sin(2.0 * w * t))
+        wave = -cfg.rho * (cfg.u1 * w * math.cos(w * t) + 2.0 * cfg.u2 * w * math.sin(2.0 * w * t))
+        return wave + cfg.rho * self.solver.forcing_correction
 
     def at_particles(self, loc, vorticity: bool = False) -> dict:
         """U_f, eps_f, grad_p (dynamic), grad_p_mean (the drive) and, if asked, the vorticity at the

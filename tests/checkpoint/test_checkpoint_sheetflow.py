@@ -27,18 +27,23 @@ def cache(tmp_path_factory):
     return tmp_path_factory.mktemp("beds")
 
 
-def argv(out, cache):
+#: the small scenes' extra state: the control's pressure-gradient correction and each grain's dispersion
+SMALL_SCENE_STATE = ["coupling.dispersion=true", 'fluid.column.forcing_control="free-stream"']
+
+
+def argv(out, cache, extra=()):
     # the fluid step pinned at 6.25e-4 s (the scene's is 2.5e-3 s): 40 coupling steps, samples every 2
-    sets = [SMALL_AREA, f'particles.bed.cache="{cache}"', "fluid.column.dt=0.000625", "run.t_end=0.025",
+    sets = [*extra, SMALL_AREA, f'particles.bed.cache="{cache}"', "fluid.column.dt=0.000625", "run.t_end=0.025",
             "run.output_every=0.00625",
             "sheetflow.phases=[0.0, 0.004]", "sheetflow.sample_every=0.00125"]
     return ["run", "sheetflow-mini", "--out", str(out), "--no-progress", "--checkpoint-every", "0.00625",
             *[a for s in sets for a in ("--set", s)]]
 
 
-def test_sheetflow_run_interrupted_and_restarted_keeps_its_recorder(tmp_path, cache, monkeypatch, capsys):
+@pytest.mark.parametrize("extra", [(), SMALL_SCENE_STATE], ids=["mini", "control-and-dispersion"])
+def test_sheetflow_run_interrupted_and_restarted_keeps_its_recorder(tmp_path, cache, monkeypatch, capsys, extra):
     full, cut = tmp_path / "full", tmp_path / "cut"
-    assert main(argv(full, cache)) == 0
+    assert main(argv(full, cache, extra)) == 0
     count = {"n": 0}
 
     def update(self, t):  # Ctrl-C at the 15th chunk (t = 15 dt_f), between two checkpoints
@@ -48,7 +53,7 @@ def test_sheetflow_run_interrupted_and_restarted_keeps_its_recorder(tmp_path, ca
 
     with monkeypatch.context() as m:
         m.setattr(progress.Progress, "update", update)
-        assert main(argv(cut, cache)) == 130
+        assert main(argv(cut, cache, extra)) == 130
     s = json.loads((cut / "summary.json").read_text())
     assert s["status"] == "interrupted" and s["coupling_steps"] == 15
     # the interrupted run's own files hold what it had: the samples up to t = 15 dt_f

@@ -133,7 +133,7 @@ def build_simulation(scene: Scene, particles: dict | None = None, comm=None):
                             q=scene.coupling.inflow)
     else:
         depth = None if cfg.depth is not None else dom.hi[2] - dom.lo[2]
-        fluid = ChannelFluid(channel.solver, body_force=cfg.f_x if cfg.forcing is not None else None,
+        fluid = ChannelFluid(channel.solver, body_force=channel.body_force,
                              depth=depth)
     return CoupledSimulation(fluid, dem, coupling_config(scene))
 

@@ -81,7 +81,7 @@ def channel_simulation(channel, bed: BedConfig, coupling: CouplingConfig = Coupl
             raise ValueError(f"DEM box [{bed.lo}, {bed.hi}] differs from the channel [{d.lo}, {d.hi}] along "
                              f"axis {a}")
     depth = None if channel.dim == 3 else bed.hi[2] - bed.lo[2]
-    fluid = ChannelFluid(channel_obj.solver, body_force=channel.f_x if channel.forcing is not None else None,
+    fluid = ChannelFluid(channel_obj.solver, body_force=channel_obj.body_force,
                          depth=depth)
     return CoupledSimulation(fluid, bed.build(), coupling)
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from fesed.fluid.analytic import stokes_layer
 from fesed.fluid.config import ChannelConfig, OscillatoryForcing
+from fesed.fluid.control import FreeStreamControl
 from fesed.fluid.mesh import build_channel
 from fesed.fluid.output import XDMFOutput
 from fesed.fluid.profiles import HorizontalAverager, ProfileRecorder
@@ -53,6 +54,9 @@ class VANSChannel:
         self.config = config
         self.domain = build_channel(config, comm)
         body_force = config.f_x if config.forcing is not None else None
+        if config.forcing_control == "free-stream":
+            body_force = FreeStreamControl(config.forcing)
+        self.body_force = body_force  # t -> f_x [m/s^2] (the grains' mean pressure gradient uses it too)
         self.solver = VANSSolver(self.domain, config.fluid, body_force=body_force, eps_f=eps_f,
                                  particle_flux=particle_flux, force=force)
         self.averager = HorizontalAverager(self.domain)

@@ -19,6 +19,7 @@ CELL_TYPES_3D = ("tetrahedron", "hexahedron")
 SCHEMES = ("ipcs", "coupled")
 CONVECTION = ("newton", "implicit", "explicit", "none")
 CONVECTION_FORMS = ("skew", "conservative")
+FORCING_CONTROLS = ("none", "free-stream")
 PRESSURE_MODELS = ("A", "B")
 SGS_MODELS = ("none", "smagorinsky", "keqn")
 STARTS = ("stokes", "rest")
@@ -224,6 +225,10 @@ class ChannelConfig:
     start: str = _p("'stokes': laminar periodic Stokes-layer solution at t0 (needs OscillatoryForcing); "
                     "'rest': u = 0", None, str(STARTS), "stokes")
     t0: float = _p("initial time", "s", "(-inf, inf)", 0.0)
+    forcing_control: str = _p("'none': eq. 13 alone (open loop; a mean current can grow); 'free-stream': "
+                              "eq. 13 plus a uniform correction every step that keeps the plane-averaged "
+                              "top velocity on eq. 12 (a U-tube; fesed.fluid.control; needs the wave)", None,
+                              str(FORCING_CONTROLS), "none")
 
     def __post_init__(self):
         names = ("length", "height") + (("depth",) if self.depth is not None else ())
@@ -240,6 +245,10 @@ class ChannelConfig:
             _fail("ChannelConfig", "cell", self.cell,
                   f"one of {', '.join(allowed)} for a {'2D' if self.depth is None else '3D'} channel")
         _check_choice(self, "start", STARTS)
+        _check_choice(self, "forcing_control", FORCING_CONTROLS)
+        if self.forcing_control != "none" and not isinstance(self.forcing, OscillatoryForcing):
+            _fail("ChannelConfig", "forcing_control", self.forcing_control,
+                  "'none' unless forcing is an OscillatoryForcing (the wave)")
         if self.start == "stokes" and not isinstance(self.forcing, OscillatoryForcing):
             _fail("ChannelConfig", "start", self.start, "'rest' unless forcing is an OscillatoryForcing")
         if self.forcing is not None and not (

@@ -50,7 +50,8 @@ class VANSSolver:
     domain: the mesh and its boundaries (bed/wall no-slip, top free-slip, periodic pairs).
     fluid: physical properties and numerics.
     body_force: t [s] -> driving body force per unit mass [m/s^2], a float (along x) or a vector;
-        None: absent.
+        None: absent. An object with ``bind``, ``reset``, ``before_step``, ``after_step`` (and
+        ``get_state`` / ``set_state``) is told of each step: fesed.fluid.control.FreeStreamControl.
     eps_f: fluid fraction [1]: None (eps_f = 1, terms absent), True (a P_eps_degree Function, initially 1)
         or a Function. The caller sets it to its end-of-step value before each :meth:`step`.
     particle_flux: eps_s U_s [m/s]: None, True (a vector Function, initially 0), a Function or a UFL
@@ -112,6 +113,8 @@ class VANSSolver:
         self._order_next = 1
         self._changed = {"bdf": True, "eps": True, "always": True}
         self._eps_at_assembly = None
+        if hasattr(body_force, "bind"):  # a controlled forcing reads the solver's top velocity
+            body_force.bind(self)
         self.initialize(None)  # at rest at t = 0 until the caller says otherwise
 
     # --- set-up ------------------------------------------------------------------------------------------
@@ -235,6 +238,8 @@ class VANSSolver:
                 self.eps_nm1.x.scatter_forward()
         self.t, self.step_count = float(t0), 0
         self._t0, self._n0 = float(t0), 0
+        if hasattr(self._body_force, "reset"):
+            self._body_force.reset()
 
     # Functions whose values a step reads (levels, unknowns that are the KSPs' initial guesses, the caller's
     # coefficients); get_state stores those present. From the configuration instead: Delta (the cell sizes)
@@ -268,6 +273,8 @@ class VANSSolver:
                   "order_next": self._order_next, "dt": float(self.config.dt),
                   "bdf": [float(c.value) for c in self._bdf], "ext": float(self._ext.value),
                   "timings": dict(self.timings)}
+        if hasattr(self._body_force, "get_state"):
+            common["body_force"] = self._body_force.get_state()
         if self.comm.Get_size() == 1:
             return {"functions": functions, **common}
         parts = self.comm.gather({"functions": functions, "partition": self._partition_key()}, root=0)
@@ -316,6 +323,8 @@ class VANSSolver:
             c.value = v
         self._ext.value = state["ext"]
         self.timings.update(state.get("timings", {}))
+        if state.get("body_force") is not None and hasattr(self._body_force, "set_state"):
+            self._body_force.set_state(state["body_force"])
         # every matrix is assembled at the next step (assembled = False); so the change flags start afresh
         self._eps_at_assembly = self._beta_at_assembly = None
         self._changed = {"bdf": True, "eps": True, "always": True}
@@ -341,6 +350,8 @@ class VANSSolver:
         for c, v in zip(self._bdf, coeffs):
             c.value = v
         self._ext.value = 1.0 if order == 2 else 0.0
+        if hasattr(self._body_force, "before_step"):  # a controlled forcing (fesed.fluid.control)
+            self._body_force.before_step(self, coeffs)
         if self._f is not None:
             f = np.atleast_1d(np.asarray(self._body_force(t_new), dtype=float))
             vec = np.zeros(self.dim)
@@ -378,6 +389,8 @@ class VANSSolver:
                 self.sgs_solve.solve(self.k_sgs, step=n, t=t_new)
                 np.maximum(self.k_sgs.x.array, 0.0, out=self.k_sgs.x.array)
         self._finish(n, t_new)
+        if hasattr(self._body_force, "after_step"):
+            self._body_force.after_step(self)
 
     def _finish(self, n: int, t_new: float) -> None:
         self.u_nm1.x.array[:] = self.u_n.x.array

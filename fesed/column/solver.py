@@ -449,8 +449,9 @@ class ColumnSolver:
     def _control_free_stream(self, G_wave: float, a0: float, max_solves: int = 4) -> None:
         """Correct the uniform forcing until the solved top velocity is u_inf(t + dt) (to 1e-7 of u1 + u2).
 
-        Above the boundary layer a change dG of the uniform (1/rho) dp/dx changes u by -dG dt / a0 (BDF), so
-        that is the update; the top of the column is there, so each re-solve (warm-started) cuts the error by orders.
+        Above the boundary layer a change dG of the uniform (1/rho) dp/dx changes u by -dG dt / a0 (BDF),
+        so that is the update; the top of the column is there, so each warm-started re-solve cuts the error
+        by orders.
         """
         cfg = self.config
         target = float(free_stream(self.t + self.dt, cfg.u1, cfg.u2, cfg.period))
@@ -555,7 +556,7 @@ class ColumnSolver:
         if self.config.closure == "k-omega":
             k = np.maximum(a, 0.0)
             return k, WILCOX2006.beta_star * k * b
-        from fesed.closures.dispersion import local_equilibrium_turbulence
+        from fesed.closures.dispersion import local_equilibrium_turbulence  # keeps Numba out of fluid-only runs
         return local_equilibrium_turbulence(a, b)
 
     def _cells_and_midpoints(self):

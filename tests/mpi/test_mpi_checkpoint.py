@@ -99,15 +99,18 @@ def test_fluidized_bed_interrupted_on_two_ranks_restarts_bit_for_bit(mpirun, mpi
 
 
 def test_sheetflow_mini_extended_by_a_restart_on_two_ranks(mpirun, fesed_exe, tmp_path):
-    """sheetflow-mini (quarter area) to t = 0.0125 s, then restarted to 0.025 s, against the run to 0.025 s,
-    both on 2 ranks: the recorder's state (samples; phase captures, the micromechanics only on rank 0)
+    """sheetflow-mini (quarter area, with dispersion and free-stream control) to t = 0.0125 s, then
+    restarted to 0.025 s, against the run to 0.025 s, both on 2 ranks: the recorder's state (samples; phase captures, the micromechanics only on rank 0)
     carries over, so transport.csv, profiles.npz and the micromechanics files are the same bytes of
     numbers. (The run records sampled per chunk, "samples" and "history", follow t_end's chunking and
     are left out of the state comparison, as for serial extended runs.)"""
     cache = tmp_path / "beds"
     sets = ["--set", SMALL_AREA, "--set", f'particles.bed.cache="{cache}"', "--set", "fluid.column.dt=0.000625",
             "--set", "run.output_every=0.00625", "--set", "sheetflow.phases=[0.0, 0.004]",
-            "--set", "sheetflow.sample_every=0.00125", "--checkpoint-every", "0.00625"]
+            "--set", "sheetflow.sample_every=0.00125", "--checkpoint-every", "0.00625",
+            # the small scenes' extra state: each grain's dispersion (it travels between ranks) and the
+            # free-stream control's correction
+            "--set", "coupling.dispersion=true", "--set", 'fluid.column.forcing_control="free-stream"']
     full, cut = tmp_path / "full", tmp_path / "cut"
     mpirun(2, fesed_args(fesed_exe, "sheetflow-mini", *sets, "--set", "run.t_end=0.025", out=full))
     mpirun(2, fesed_args(fesed_exe, "sheetflow-mini", *sets, "--set", "run.t_end=0.0125", out=cut))

@@ -353,8 +353,7 @@ class CoupledSimulation:
         rank = 0 if self.comm is None else self.comm.Get_rank()
         if self._zeta is None or len(self._zeta) != n:
             self._zeta = noise(disp.seed, rank, self.steps, n, stream=1)
-        k, epsilon = self.fluid.turbulence_at_particles(loc)
-        k = np.where(loc.cells < 0, 0.0, k)
+        k, epsilon = self.fluid.turbulence_at_particles(loc)  # zero outside the fluid
         T_L = lagrangian_time_scale(k, epsilon, disp.time_scale)
         return advance_fluctuation(self._zeta, k, T_L, self.fluid.dt, noise(disp.seed, rank, self.steps, n))
 

@@ -10,8 +10,8 @@ At the top, where there is no shear, the BDF step of the deviation d = U_top - u
 (c0 d^{n+1} + c1 d^n + c2 d^{n-1}) / dt = f_c^{n+1} + r^{n+1}, r the rest (stress divergence, the
 O(dt^2) gap between eq. 13 and the BDF derivative of eq. 12). r is estimated from the last step, and
 f_c^{n+1} = (c1 d^n + c2 d^{n-1}) / dt - r^n makes d^{n+1} = r^n - r^{n+1} (times dt / c0): a deadbeat
-control with a one-step disturbance estimate, one solve per step (the 1DV column re-solves instead,
-fesed.column). The column-top control of the 1DV mode is the same idea.
+control with a one-step disturbance estimate, one solve per step (the 1DV column's control re-solves
+instead, fesed.column).
 """
 from __future__ import annotations
 

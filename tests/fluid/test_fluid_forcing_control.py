@@ -22,21 +22,17 @@ def channel(control: str, start: str = "rest") -> VANSChannel:
     return VANSChannel(cfg)
 
 
-def top_deviation(ch: VANSChannel) -> float:
-    """Plane-averaged u_x at the top minus eq. 12 [m/s]."""
+def run(ch: VANSChannel, t_end: float) -> np.ndarray:
+    """Plane-averaged u_x at the top minus eq. 12 [m/s] after every step to t_end."""
     from fesed.fluid.control import FreeStreamControl
 
     probe = ch.body_force if isinstance(ch.body_force, FreeStreamControl) else FreeStreamControl(LAMINAR)
-    if probe is not ch.body_force:
+    if probe is not ch.body_force:  # the open-loop channel: the same plane average, compiled once
         probe.bind(ch.solver)
-    return probe.deviation("u", ch.solver.t)
-
-
-def run(ch: VANSChannel, t_end: float) -> np.ndarray:
     dev = []
     while ch.solver.t < t_end - 1e-9:
         ch.solver.step()
-        dev.append(top_deviation(ch))
+        dev.append(probe.deviation("u", ch.solver.t))
     return np.array(dev)
 
 

@@ -23,8 +23,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from mpi4py import MPI
 
-from fesed import __version__
+from fesed import __version__, parallel
 from fesed.active_terms import active_terms
 from fesed.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
                               start_checkpointing)
@@ -420,7 +421,8 @@ class FluidRun:
         plot = None
         if scene.output.plots and len(profiles["t"]):
             t0 = time.perf_counter()
-            plot = self._plot(profiles, measurements)
+            # one writer: ranks hold the same gathered profiles
+            plot = parallel.on_root(MPI.COMM_WORLD, self._plot, profiles, measurements)
             self.timers["plot"] = time.perf_counter() - t0
         stepping = self.timers["stepping"]
         summary = {
@@ -458,7 +460,7 @@ class FluidRun:
             summary["failure"] = self.failure
         if self.error:
             summary["error"] = self.error
-        write_summary(self.out_dir / "summary.json", summary)
+        parallel.on_root(MPI.COMM_WORLD, write_summary, self.out_dir / "summary.json", summary)
         return summary
 
     def _plot(self, profiles: dict, measurements: dict) -> str | None:

@@ -318,7 +318,7 @@ class FluidRun:
         self.step, self.status, self.failure, self.error = 0, "ok", None, None
         self.warnings = list(self.derived.warnings)
         t0 = time.perf_counter()
-        prepare_out_dir(out_dir, scene)
+        parallel.on_root(MPI.COMM_WORLD, prepare_out_dir, out_dir, scene)  # one writer, errors on all ranks
         cfg = self.derived.config
         if self.derived.mode == "channel":
             self.backend = _ChannelRun(cfg, out_dir, scene.output.fields, restart)

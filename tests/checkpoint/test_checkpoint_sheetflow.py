@@ -29,6 +29,8 @@ def cache(tmp_path_factory):
 
 #: the small scenes' extra state: the control's pressure-gradient correction and each grain's dispersion
 SMALL_SCENE_STATE = ["coupling.dispersion=true", 'fluid.column.forcing_control="free-stream"']
+#: the small scenes' closure now: k-omega (k, ln omega and the cross-diffusion switch) over the grains
+SMALL_SCENE_K_OMEGA = ['fluid.column.closure="k-omega"', 'fluid.column.forcing_control="free-stream"']
 
 
 def argv(out, cache, extra=()):
@@ -40,7 +42,8 @@ def argv(out, cache, extra=()):
             *[a for s in sets for a in ("--set", s)]]
 
 
-@pytest.mark.parametrize("extra", [(), SMALL_SCENE_STATE], ids=["mini", "control-and-dispersion"])
+@pytest.mark.parametrize("extra", [(), SMALL_SCENE_STATE, SMALL_SCENE_K_OMEGA],
+                         ids=["mini", "control-and-dispersion", "k-omega-and-control"])
 def test_sheetflow_run_interrupted_and_restarted_keeps_its_recorder(tmp_path, cache, monkeypatch, capsys, extra):
     full, cut = tmp_path / "full", tmp_path / "cut"
     assert main(argv(full, cache, extra)) == 0

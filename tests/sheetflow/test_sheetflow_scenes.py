@@ -75,8 +75,9 @@ def test_small_cases_have_the_table1_grains_and_bed_depth(case):
         assert getattr(small.contact, key) == getattr(full.contact, key)
     assert small.dem.dt == full.dem.dt == 2e-6
     assert small.fluid.forcing == full.fluid.forcing
-    assert small.fluid.mode == "column" and small.fluid.column.closure == "mixing-length"
-    assert small.fluid.column.mixing_length == "bed-integral"
+    col = small.fluid.column  # k-omega without the drag sink, as the paper's SGS model has none
+    assert small.fluid.mode == "column" and col.closure == "k-omega" and not col.drag_damping
+    assert col.forcing_control == "free-stream" and not small.coupling.dispersion
     assert small.coupling.implicit_drag and small.fluid.column.H == 0.075
 
 

@@ -317,8 +317,9 @@ class FluidRun:
         self.timers = dict.fromkeys(["setup", "stepping", "output", "plot"], 0.0)
         self.step, self.status, self.failure, self.error = 0, "ok", None, None
         self.warnings = list(self.derived.warnings)
+        self.comm = MPI.COMM_WORLD  # the fluid's communicator: rank 0 alone writes the run's own files
         t0 = time.perf_counter()
-        parallel.on_root(MPI.COMM_WORLD, prepare_out_dir, out_dir, scene)  # one writer, errors on all ranks
+        parallel.on_root(self.comm, prepare_out_dir, out_dir, scene)
         cfg = self.derived.config
         if self.derived.mode == "channel":
             self.backend = _ChannelRun(cfg, out_dir, scene.output.fields, restart)
@@ -421,8 +422,7 @@ class FluidRun:
         plot = None
         if scene.output.plots and len(profiles["t"]):
             t0 = time.perf_counter()
-            # one writer: ranks hold the same gathered profiles
-            plot = parallel.on_root(MPI.COMM_WORLD, self._plot, profiles, measurements)
+            plot = parallel.on_root(self.comm, self._plot, profiles, measurements)  # same profiles on all ranks
             self.timers["plot"] = time.perf_counter() - t0
         stepping = self.timers["stepping"]
         summary = {
@@ -460,7 +460,7 @@ class FluidRun:
             summary["failure"] = self.failure
         if self.error:
             summary["error"] = self.error
-        parallel.on_root(MPI.COMM_WORLD, write_summary, self.out_dir / "summary.json", summary)
+        parallel.on_root(self.comm, write_summary, self.out_dir / "summary.json", summary)
         return summary
 
     def _plot(self, profiles: dict, measurements: dict) -> str | None:

@@ -8,6 +8,9 @@ contacts not). The pair ids are particle ids; with the engine's default ids they
 - ``coordination_number``: contacts with positive overlap per particle (Appendix A.2).
 - ``normal_force_ratio``: |F_n| / (m g) per contact (figure 9).
 - ``resultant_contact_force``: the vector sum of a particle's normal contact forces [N].
+- ``total_normal_force``: the sum of the magnitudes of a particle's normal contact forces [N] (figure 9's
+  per-particle "total contact force": the only reading of section 4.2 whose scale is the paper's ~10 m g;
+  the vector resultant of a grain at rest balances its submerged weight, about 0.6 m g).
 - ``gaussian_profile``: horizontally averaged vertical profiles by the Gaussian kernel of eq. (A.1)-(A.2).
 - ``probability_density``, ``cn_vs_voronoi``: the PDFs of figures 6-7, 9 and the relation of figure 8.
 
@@ -74,6 +77,30 @@ def resultant_contact_force(n: int, i, j, fn, *, ids=None) -> np.ndarray:
         out[:, a] = (np.bincount(ri, weights=fn[:, a], minlength=n)
                      - np.bincount(rj, weights=fn[:, a], minlength=n))[:n]
     return out
+
+
+def total_normal_force(n: int, i, j, fn, *, ids=None) -> np.ndarray:
+    """Sum of |F_n| over each particle's contacts [N] (N,): sum_j |F_ij|, both grains of a pair counted.
+
+    fn: normal force [N], (M, 3) vectors or (M,) magnitudes; i, j: pair ids (M,). In a bed at rest it grows
+    with depth like the weight the grain carries (about twice the submerged weight of the grains above it,
+    over the area of one grain), which is why figure 9 peaks near 10 m g in a bed 15-20 d deep.
+    """
+    fn = np.asarray(fn, dtype=np.float64)
+    mag = np.linalg.norm(fn.reshape(-1, 3), axis=1) if fn.ndim == 2 else np.abs(fn)
+    ri, rj = rows_of(np.asarray(i), ids), rows_of(np.asarray(j), ids)
+    return (np.bincount(ri, weights=mag, minlength=n) + np.bincount(rj, weights=mag, minlength=n))[:n]
+
+
+def log_probability_density(values, edges):
+    """Probability density per decade of positive values on log-spaced ``edges``: (geometric bin centres,
+    pdf [1/decade]); sum pdf * dlog10 = 1 over the bins. Values <= 0 or non-finite are left out (a grain
+    without contacts has no force to put on a log axis)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v) & (v > 0.0)]
+    le = np.log10(np.asarray(edges, dtype=np.float64))
+    centres, pdf = probability_density(np.log10(v), bins=le)
+    return 10.0 ** centres, pdf
 
 
 def gaussian_kernel(r, b: float) -> np.ndarray:

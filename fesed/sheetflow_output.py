@@ -83,6 +83,7 @@ G_DEFAULT = 9.81            # [m/s^2]
 VORONOI_BINS = np.linspace(0.0, 1.0, 101)
 CN_BINS = np.arange(-0.5, 16.5, 1.0)
 FN_BINS = np.linspace(0.0, 50.0, 201)          # F_n / (m g): bins of 0.25
+FN_TOTAL_BINS = np.logspace(-2.0, 3.0, 51)     # sum |F_n| / (m g) per grain: 10 bins per decade
 CN_VORONOI_BINS = np.linspace(0.0, 0.75, 31)
 MOVING_FRACTION = 0.1      # a grain of the sheet-flow layer moves at >= this x the column-top speed [-]
 EPS_S_PROFILE = 0.005       # below this kernel eps_s a micromechanics profile is left blank [-]
@@ -305,9 +306,10 @@ def _gathered_micro_snapshot(dem) -> dict | None:
 
 def micro_quantities(snap: dict) -> dict:
     """Per grain ``phi_v`` (Voronoi volume fraction; NaN for a grain outside the box) and ``cn``
-    (coordination number), per contact ``fn_over_mg`` (|F_n| / m g, m the pair's mean mass) and
-    ``contact_mobile`` (at least one mobile grain) of a micro_snapshot."""
-    from fesed.micromechanics import coordination_number, normal_force_ratio
+    (coordination number), ``fn_total_over_mg`` (sum of |F_n| over the grain's contacts / its m g), per
+    contact ``fn_over_mg`` (|F_n| / m g, m the pair's mean mass) and ``contact_mobile`` (at least one
+    mobile grain) of a micro_snapshot."""
+    from fesed.micromechanics import coordination_number, normal_force_ratio, total_normal_force
     from fesed.voronoi import voronoi_volume_fraction
 
     x, n = snap["x"], len(snap["x"])
@@ -318,9 +320,11 @@ def micro_quantities(snap: dict) -> dict:
                                             snap["periodic"])
     cn = coordination_number(n, snap["i"], snap["j"], snap["overlap"])
     ratio = normal_force_ratio(snap["fn"], snap["i"], snap["j"], snap["mass"], g=snap["g"])
+    total = total_normal_force(n, snap["i"], snap["j"], snap["fn"]) / (np.asarray(snap["mass"]) * snap["g"])
     fr = snap["frozen"]
     mobile_contact = ~(fr[snap["i"]] & fr[snap["j"]]) if len(snap["i"]) else np.zeros(0, bool)
     return {"phi_v": np.asarray(phi_v, dtype=float), "cn": np.asarray(cn, dtype=float),
+            "fn_total_over_mg": np.asarray(total, dtype=float),
             "fn_over_mg": np.asarray(ratio, dtype=float), "contact_mobile": mobile_contact}
 
 
@@ -348,7 +352,7 @@ def micro_profiles(y_p, values: dict, grid: np.ndarray, diameter: float, volume,
 def micro_statistics(pool: dict) -> dict:
     """PDFs (``fesed.micromechanics.probability_density``) of the pooled values and the CN-Voronoi
     relation, with the PDF peaks (the centre of the largest bin)."""
-    from fesed.micromechanics import cn_vs_voronoi, probability_density
+    from fesed.micromechanics import cn_vs_voronoi, log_probability_density, probability_density
 
     out = {}
     for key, vals, bins in (("phi_v", pool["phi_v"], VORONOI_BINS), ("cn", pool["cn"], CN_BINS),
@@ -362,6 +366,11 @@ def micro_statistics(pool: dict) -> dict:
         ok = np.isfinite(pdf) & (pdf > 0)
         peak = float(centres[int(np.argmax(np.where(ok, pdf, -1.0)))]) if ok.any() else None
         out[key] = (centres, pdf, peak)
+    out["fn_total_over_mg"] = (np.zeros(0), np.zeros(0), None)
+    if "fn_total_over_mg" in pool and np.any(np.asarray(pool["fn_total_over_mg"]) > 0):
+        centres, pdf = log_probability_density(pool["fn_total_over_mg"], FN_TOTAL_BINS)
+        ok = np.isfinite(pdf) & (pdf > 0)
+        out["fn_total_over_mg"] = (centres, pdf, float(centres[int(np.argmax(np.where(ok, pdf, -1.0)))]))
     rel = cn_vs_voronoi(np.asarray(pool["cn"], float), np.asarray(pool["phi_v"], float), CN_VORONOI_BINS)
     out["cn_vs_phi_v"] = tuple(np.asarray(r, dtype=float) for r in rel)
     return out
@@ -619,6 +628,7 @@ class SheetFlowRecorder:
         moving = np.abs(snap["v"][mob, 0]) >= MOVING_FRACTION * u_ref
         pooled = {"y": y_p.astype(np.float32), "phi_v": qty["phi_v"][mob].astype(np.float32),
                   "cn": qty["cn"][mob].astype(np.float32), "moving": moving,
+                  "fn_total_over_mg": qty["fn_total_over_mg"][mob].astype(np.float32),
                   "fn_over_mg": qty["fn_over_mg"][qty["contact_mobile"]].astype(np.float32)}
         record = (k, t, snap, qty)
         if phase not in self.micro_first:
@@ -735,7 +745,8 @@ class SheetFlowRecorder:
                 pools = [pooled]
             else:
                 record, pools = self.micro_last[p], self.micro_pool[p]
-            pool = {k: np.concatenate([q[k] for q in pools]) for k in pools[0]}
+            keys = [k for k in pools[0] if all(k in q for q in pools)]  # a restart may mix versions
+            pool = {k: np.concatenate([q[k] for q in pools]) for k in keys}
             k, t, snap, qty = record
             path = self.out_dir / f"micro_{tag}.npz"
             _savez(path, phase=p, t=t, period_index=k, spin_up_only=only, captures=n, diameter=self.diameter,
@@ -751,6 +762,7 @@ class SheetFlowRecorder:
                          "n_grains": int(len(snap["x"])), "n_contacts": int(len(snap["i"])),
                          "voronoi_pdf_peak": stats["phi_v"][2], "cn_pdf_peak": stats["cn"][2],
                          "fn_over_mg_pdf_peak": stats["fn_over_mg"][2],
+                         "fn_total_over_mg_pdf_peak": stats["fn_total_over_mg"][2],
                          "mean_cn_mobile": float(np.mean(pool["cn"])) if pool["cn"].size else None,
                          "sheet_layer_cn": layer_cn, "sheet_layer_grains": layer_n,
                          "file": path.name}

@@ -159,17 +159,31 @@ def plot_cn_vs_voronoi(relations, phases, path, *, title="Coordination number ag
     return _save(fig, path)
 
 
-def plot_force_pdf(pdfs, phases, path, *, title="Normal contact force (fig. 9)") -> Path:
-    """Fig. 9: pdfs[a] = (F_n / m g bin centres, pdf) per phase."""
-    fig = Figure(figsize=(5.6, 4.0))
-    ax = fig.add_subplot()
+def plot_force_pdf(pdfs, phases, path, *, totals=None, title="Normal contact force (fig. 9)") -> Path:
+    """Fig. 9: pdfs[a] = (F_n / m g bin centres, pdf) per contact per phase; totals[a] (optional) = (bin
+    centres, pdf per decade) of each grain's sum |F_n| / (m g), drawn on a log axis beside it."""
+    have_totals = totals is not None and any(t is not None and len(t[0]) for t in totals)
+    fig = Figure(figsize=(10.4 if have_totals else 5.6, 4.0))
+    ax = fig.add_subplot(1, 2 if have_totals else 1, 1)
     for pdf, p in zip(pdfs, phases):
         if pdf is not None and len(pdf[0]):
             ax.plot(pdf[0], pdf[1], drawstyle="steps-mid", label=_label(p))
-    ax.set_xlabel("F_n / (m g)")
+    ax.set_xlabel("F_n / (m g), per contact")
     ax.set_ylabel("probability density")
-    ax.set_title(title)
+    ax.set_title(title if not have_totals else "per contact", fontsize=10)
     ax.legend(fontsize=8)
+    if have_totals:
+        bx = fig.add_subplot(1, 2, 2)
+        for pdf, p in zip(totals, phases):
+            if pdf is not None and len(pdf[0]):
+                bx.plot(pdf[0], pdf[1], drawstyle="steps-mid", label=_label(p))
+        bx.set_xscale("log")
+        bx.axvline(10.0, color="0.6", lw=0.8, ls="--")
+        bx.set_xlabel("sum |F_n| / (m g), per grain")
+        bx.set_ylabel("probability density per decade")
+        bx.set_title("per grain (the paper's peak: ~10, dashed)", fontsize=10)
+        bx.legend(fontsize=8)
+        fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -246,7 +260,8 @@ def _draw(number: int, data: dict, path: Path) -> bool:
     elif number == 8:
         plot_cn_vs_voronoi([stats[t]["cn_vs_phi_v"][:2] for t in tags], ph, path)
     else:
-        plot_force_pdf([stats[t]["fn_over_mg"][:2] for t in tags], ph, path)
+        plot_force_pdf([stats[t]["fn_over_mg"][:2] for t in tags], ph, path,
+                       totals=[stats[t].get("fn_total_over_mg", (np.zeros(0),) * 2)[:2] for t in tags])
     return True
 
 

@@ -165,6 +165,7 @@ def test_sheetflow_mini_on_two_ranks_matches_serial(mpirun, fesed_exe, tmp_path)
             assert close(m1[key], m2[key]), key
         # the pooled contact forces / m g (float32, in contact order): the same values
         assert close(np.sort(m1["pool_fn_over_mg"]), np.sort(m2["pool_fn_over_mg"]), 1e-6)
+        assert close(np.sort(m1["pool_fn_total_over_mg"]), np.sort(m2["pool_fn_total_over_mg"]), 1e-6)
         i1, i2 = one["sheetflow"]["micro"][tag], two["sheetflow"]["micro"][tag]
         assert i1["n_contacts"] == i2["n_contacts"] and i1["cn_pdf_peak"] == i2["cn_pdf_peak"]
     assert_one_series(tmp_path / "one", tmp_path / "two", 720)

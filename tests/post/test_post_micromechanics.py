@@ -9,7 +9,8 @@ import pytest
 from post_beds import settle_bed
 
 from fesed.micromechanics import (cn_vs_voronoi, coordination_number, gaussian_kernel, gaussian_profile,
-                                  normal_force_ratio, probability_density, resultant_contact_force)
+                                  log_probability_density, normal_force_ratio, probability_density,
+                                  resultant_contact_force, total_normal_force)
 
 D = 2.7e-4  # grain diameter of the settled bed (conftest) [m]
 
@@ -101,10 +102,74 @@ def test_resultant_contact_force_against_loop(settled_bed):
     np.testing.assert_allclose(res.sum(axis=0), 0.0, atol=1e-12 * np.abs(c.normal_force).sum())
 
 
-def test_resultant_balances_submerged_weight_in_a_frictionless_bed():
+def test_total_normal_force_against_loop(settled_bed):
+    b = settled_bed
+    c = b["contacts"]
+    n = len(b["x"])
+    total = total_normal_force(n, c.i, c.j, c.normal_force)
+    ref = np.zeros(n)
+    for k in range(len(c.i)):
+        f = math.sqrt(sum(float(c.normal_force[k][a]) ** 2 for a in range(3)))
+        ref[c.i[k]] += f
+        ref[c.j[k]] += f
+    np.testing.assert_allclose(total, ref, rtol=1e-14, atol=0.0)
+    # every contact counted twice; the sum of magnitudes bounds the resultant's length (triangle inequality)
+    assert total.sum() == pytest.approx(2.0 * np.linalg.norm(c.normal_force, axis=1).sum(), rel=1e-13)
+    res = np.linalg.norm(resultant_contact_force(n, c.i, c.j, c.normal_force), axis=1)
+    assert np.all(res <= total * (1 + 1e-12))
+    # magnitudes give the same as vectors
+    np.testing.assert_allclose(total_normal_force(n, c.i, c.j, np.linalg.norm(c.normal_force, axis=1)), total,
+                               rtol=1e-14)
+
+
+@pytest.fixture(scope="module")
+def frictionless_bed():
+    """Frictionless and at rest: 48 mobile grains, 120,000 steps."""
+    return settle_bed(nxh=5, nzh=6, layers=3, steps=120000, friction=0.0)
+
+
+def test_total_normal_force_grows_with_the_weight_carried(frictionless_bed):
+    """Frictionless and at rest: the vertical parts of a grain's contact forces carry its submerged weight
+    plus the load from above, so a bottom-layer mobile grain's total exceeds a top grain's, and summed over
+    the mobile grains the vertical components (over the contacts with frozen grains) equal the mobile grains'
+    weight: each grain's upward and downward contact forces differ by m g."""
+    dem = frictionless_bed
+    c = dem.contacts()
+    total = total_normal_force(dem.n, c.i, c.j, c.normal_force)
+    mobile = ~np.asarray(dem.frozen)
+    mass = np.asarray(dem.mass)
+    g = float(np.linalg.norm(dem.gravity))
+    frozen = np.asarray(dem.frozen)
+    to_frozen = frozen[c.i] ^ frozen[c.j]
+    # the frozen layers carry the whole submerged weight of the mobile grains
+    fy = np.where(frozen[c.i], -c.normal_force[:, 1], c.normal_force[:, 1])[to_frozen]
+    assert fy.sum() == pytest.approx((mass[mobile] * g).sum(), rel=1e-4)
+    y = np.asarray(dem.x)[:, 1]
+    ym = y[mobile]
+    low, high = ym <= np.quantile(ym, 0.25), ym >= np.quantile(ym, 0.75)
+    ratio = total[mobile] / (mass[mobile] * g)
+    print(f"sum |F_n| / m g: lowest quarter {ratio[low].mean():.2f}, highest quarter {ratio[high].mean():.2f}")
+    assert ratio[low].mean() > 1.5 * ratio[high].mean()
+    assert np.all(ratio >= 1.0 - 1e-4)  # at least its own weight: |sum F| <= sum |F|
+
+
+def test_log_probability_density_of_a_log_normal_sample():
+    rng = np.random.default_rng(7)
+    v = 10.0 ** rng.normal(1.0, 0.3, 200000)          # log10 v ~ N(1, 0.3): the density per decade peaks at 10
+    edges = np.logspace(-2.0, 3.0, 51)
+    centres, pdf = log_probability_density(np.concatenate([v, [0.0, -1.0, np.nan]]), edges)
+    assert np.sum(pdf * np.diff(np.log10(edges))) == pytest.approx(1.0, rel=1e-12)
+    np.testing.assert_allclose(centres, np.sqrt(edges[1:] * edges[:-1]), rtol=1e-12)
+    exact = np.exp(-0.5 * ((np.log10(centres) - 1.0) / 0.3) ** 2) / (0.3 * math.sqrt(2 * math.pi))
+    assert np.abs(pdf - exact).max() < 0.03 * exact.max()    # binning (0.1 decade) and sampling
+    # the mode, 10, is an edge: the peak is one of the two bins beside it (0.9-1.0 or 1.0-1.1 decades)
+    assert abs(math.log10(centres[np.argmax(pdf)]) - 1.0) == pytest.approx(0.05, abs=1e-9)
+
+
+def test_resultant_balances_submerged_weight_in_a_frictionless_bed(frictionless_bed):
     """Frictionless and at rest (48 mobile grains, 120,000 steps), each mobile grain's normal contact
     forces carry its submerged weight."""
-    dem = settle_bed(nxh=5, nzh=6, layers=3, steps=120000, friction=0.0)
+    dem = frictionless_bed
     c = dem.contacts()
     res = resultant_contact_force(dem.n, c.i, c.j, c.normal_force)
     mobile = ~np.asarray(dem.frozen)

@@ -174,8 +174,27 @@ def test_report_reads_back_the_run(run):
         counts, edges = np.histogram(m0[key][np.isfinite(m0[key])], bins=bins)
         peak = 0.5 * (edges[counts.argmax()] + edges[counts.argmax() + 1])
         row = rows[f"PDF peak of the {label} at t/T = 0"] if "F_n" not in label else rows[
-            "PDF peak of F_n / (m g) at t/T = 0"]
+            "PDF peak of F_n / (m g) per contact at t/T = 0"]
         assert float(row[1]) == pytest.approx(peak, abs=1e-9), label
+    # a grain's total normal force: the last capture's part of the pool against a loop over the snapshot's
+    # contacts, and the report's peak against a histogram of log10 of the pool (10 bins per decade)
+    mob = ~m0["frozen"]
+    total = np.zeros(len(m0["x"]))
+    for k in range(len(m0["i"])):
+        f = float(np.sqrt(np.sum(m0["fn"][k] ** 2)))
+        total[m0["i"][k]] += f
+        total[m0["j"][k]] += f
+    ref = total[mob] / (m0["mass"][mob] * float(m0["g"]))
+    pool = m0["pool_fn_total_over_mg"]
+    assert len(pool) == 2 * mob.sum()                                     # two captures at t/T = 0
+    np.testing.assert_allclose(pool[-mob.sum():], ref, rtol=1e-6)        # float32 pool
+    counts, edges = np.histogram(np.log10(pool[pool > 0]), bins=np.linspace(-2.0, 3.0, 51))
+    peak = 10.0 ** (0.5 * (edges[counts.argmax()] + edges[counts.argmax() + 1]))
+    row = rows["PDF peak of a grain's total normal contact force (sum of its F_n magnitudes) / (m g) at t/T = 0 "
+               "(per decade)"]
+    assert float(row[0]) == 10.0 and float(row[1]) == pytest.approx(peak, rel=1e-3)
+    assert row[3].startswith("pass" if abs(peak / 10.0 - 1.0) <= 0.5 else "FAIL")
+    assert result["sheetflow"]["micro"]["0.00"]["fn_total_over_mg_pdf_peak"] == pytest.approx(peak, rel=1e-9)
     # the sheet-flow layer's coordination number at t/T = 0.21, from the pooled heights
     prof = np.load(out / "profiles.npz")
     a = list(prof["phases"]).index(0.21)

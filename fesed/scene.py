@@ -402,6 +402,10 @@ _COLUMN_METADATA: dict[str, dict[str, Any]] = {
         "doc": "k-omega: turbulence damped by the drag of the grains (Hsu, Jenkins & Liu 2004): sink "
         "2 beta (1 - t_mf) k / rho in k, c3_omega times it in omega; needs coupling.implicit_drag"
     },
+    "bed_length_limit": {
+        "doc": "k-omega with grains: the turbulence length sqrt(k)/(beta*^(1/4) omega) bounded by the "
+        "bed-integral mixing length kappa int_0^y (1 - eps_s/eps_s_max) dy' (no eddies in the packed bed)"
+    },
     "drag_t_mf": {
         "doc": "k-omega drag damping: fluid-grain velocity correlation t_mf (0: full damping)",
         "units": "1",

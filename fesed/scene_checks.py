@@ -778,7 +778,8 @@ def active_models(fl: Fluid, cfg: ChannelConfig | ColumnConfig) -> dict:
     closure = cfg.closure
     if closure == "k-omega":
         closure += (" (Wilcox 2006" + (", low-Re" if cfg.low_re else "")
-                    + (", drag damping" if cfg.drag_damping else "") + ")")
+                    + (", drag damping" if cfg.drag_damping else "")
+                    + (", bed length limit" if cfg.bed_length_limit else "") + ")")
     elif closure == "mixing-length":
         closure += " (bed integral)" if cfg.mixing_length == "bed-integral" else " (van Driest)"
     turb = f", P{cfg.turbulence_degree} (k, ln omega)" if cfg.closure == "k-omega" else ""

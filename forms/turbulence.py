@@ -117,15 +117,33 @@ def omega_limited(omega, dudy, c: Wilcox2006 = WILCOX2006, a_star=1.0):
     return ufl.max_value(omega, c.c_lim * abs(dudy) * ufl.sqrt(a_star / c.beta_star))
 
 
-def eddy_viscosity_k_omega(k, omega, dudy, nu, c: Wilcox2006 = WILCOX2006):
-    """nu_t = alpha* max(k, 0) / omega~ [m^2/s] (alpha* = 1 for the standard model)."""
+K_FLOOR = 1.0e-20  # [m^2/s^2]: keeps sqrt(k) differentiable at k = 0 in the bed length limit
+
+
+def inverse_time_scale(k_pos, omega_t, c: Wilcox2006 = WILCOX2006, l_bed=None):
+    """nu_t / k [s]: 1 / omega~, or with the bed length limit min(1 / omega~, beta*^(1/4) l_bed / sqrt(k)).
+
+    The limit bounds the turbulence length sqrt(k) / (beta*^(1/4) omega) by l_bed, the Drake & Calantoni
+    (2001) bed-integral mixing length kappa int_0^y (1 - eps_s/eps_s,max) dy': eddies no larger than kappa
+    times the fluid-like height above the packed bed. In a log layer k = u*^2/sqrt(beta*) and
+    omega = u*/(sqrt(beta*) kappa y), so both lengths are kappa y there and the limit acts only where
+    k-omega's eddies reach into the bed (l_bed -> 0 inside it: nu_t -> 0)."""
+    inv = 1.0 / omega_t
+    if l_bed is None:
+        return inv
+    return ufl.min_value(inv, c.beta_star ** 0.25 * l_bed / ufl.sqrt(k_pos + K_FLOOR))
+
+
+def eddy_viscosity_k_omega(k, omega, dudy, nu, c: Wilcox2006 = WILCOX2006, l_bed=None):
+    """nu_t = alpha* max(k, 0) / omega~ [m^2/s] (alpha* = 1 for the standard model); with ``l_bed`` [m] the
+    bed length limit of ``inverse_time_scale``."""
     k_pos = ufl.max_value(k, 0.0)
     a_star = _damping(k_pos, omega, nu, c)[0]
-    return a_star * k_pos / omega_limited(omega, dudy, c, a_star)
+    return a_star * k_pos * inverse_time_scale(k_pos, omega_limited(omega, dudy, c, a_star), c, l_bed)
 
 
 def k_omega_residuals(k, W, phi, psi, dudy, hist, eps, nu, dt, coeffs, c: Wilcox2006 = WILCOX2006,
-                      switch_state=None, drag=None):
+                      switch_state=None, drag=None, l_bed=None):
     """Residuals of the k and log(omega) equations (forms in phi and psi; add them to the momentum form).
 
     Args:
@@ -141,6 +159,8 @@ def k_omega_residuals(k, W, phi, psi, dudy, hist, eps, nu, dt, coeffs, c: Wilcox
             evaluated, e.g. the previous time level so that Newton sees a smooth residual; None: (k, W).
         drag: None, or (s, c3_omega): s = beta (1 - t_mf) / rho [1/s] (UFL) and c3_omega [-], the drag sink
             of the module docstring (2 s k in the k equation, 2 c3_omega s omega in the omega equation).
+        l_bed: None, or the bed-integral mixing length [m] (UFL) of the bed length limit
+            (``inverse_time_scale``); it enters nu_t and so P and the omega production alpha omega P / k.
     Returns:
         (R_k, R_W), two UFL forms.
     """
@@ -149,8 +169,8 @@ def k_omega_residuals(k, W, phi, psi, dudy, hist, eps, nu, dt, coeffs, c: Wilcox
     omega = ufl.exp(W)
     k_pos = ufl.max_value(k, 0.0)
     a_star, alpha_a_star, b_star = _damping(k_pos, omega, nu, c)
-    om_t = omega_limited(omega, dudy, c, a_star)
-    nu_t = a_star * k_pos / om_t
+    inv = inverse_time_scale(k_pos, omega_limited(omega, dudy, c, a_star), c, l_bed)   # nu_t / (alpha* k)
+    nu_t = a_star * k_pos * inv
     dkdy, dWdy = k.dx(0), W.dx(0)
 
     d_k = nu + c.sigma_star * a_star * k_pos / omega
@@ -161,7 +181,7 @@ def k_omega_residuals(k, W, phi, psi, dudy, hist, eps, nu, dt, coeffs, c: Wilcox
     d_w = nu + c.sigma * a_star * k_pos / omega
     k_s, W_s = (k, W) if switch_state is None else switch_state
     sigma_d = ufl.conditional(ufl.gt(k_s.dx(0) * W_s.dx(0), 0.0), c.sigma_do, 0.0)
-    source_w = alpha_a_star * dudy**2 / om_t - c.beta0 * omega + sigma_d / omega * dkdy * dWdy
+    source_w = alpha_a_star * dudy**2 * inv - c.beta0 * omega + sigma_d / omega * dkdy * dWdy
     r_w = ((bdf(coeffs, e, e_n, e_nm1, dt) + e * bdf(coeffs, W, W_n, W_nm1, dt)) * psi
            + e * d_w * dWdy * psi.dx(0)
            - e * (d_w * dWdy**2 + source_w) * psi) * ufl.dx

@@ -62,6 +62,10 @@ class ColumnConfig:
     drag_damping: bool = False
     drag_t_mf: float = 0.0           #: t_mf, fluid-grain velocity correlation [-]; 0: full damping
     drag_c3_omega: float = 0.0       #: c3_omega [-]; 0: no omega term (Hsu et al.'s k-eps C3eps = 1.2 is 0.2)
+    #: k-omega with grains: bound the turbulence length sqrt(k)/(beta*^(1/4) omega) by the bed-integral
+    #: mixing length (``mixing_length = "bed-integral"``'s l, with kappa and eps_s_max): no eddies inside
+    #: the packed bed (nu_t -> 0 there), k-omega unchanged in a log layer above it
+    bed_length_limit: bool = False
     #: coupled runs: the x velocity the grains see (fesed.coupling.ColumnFluid.at_particles): "point", u at
     #: the grain centre; "filtered", u smoothed by the coupling's averaging filter, the adjoint of its deposit
     #: and filter, so that the grains' drag sum K_p (u_p - v_p) equals the fluid's implicit drag loss
@@ -127,6 +131,10 @@ class ColumnConfig:
         _finite(self, "drag_t_mf")
         if not 0.0 <= self.drag_t_mf < 1.0:
             _fail("drag_t_mf", self.drag_t_mf, "0 <= drag_t_mf < 1")
+        if not isinstance(self.bed_length_limit, bool):
+            _fail("bed_length_limit", self.bed_length_limit, "True | False")
+        if self.bed_length_limit and self.closure != "k-omega":
+            _fail("bed_length_limit", self.bed_length_limit, "False unless closure = k-omega")
         _finite(self, "drag_c3_omega")
         if self.drag_c3_omega < 0.0:
             _fail("drag_c3_omega", self.drag_c3_omega, ">= 0")

@@ -22,7 +22,8 @@ Grains inside the column (sheet flow): ``mixing_length = "bed-integral"`` recomp
 l(y) = kappa int_0^y (1 - eps_s/eps_s_max) dy' (Drake & Calantoni 2001; fesed.column.mixing) from the
 eps_f set for the step, before each solve (a P2 Function ``l_m``, exact where the clip of the integrand
 does not fall inside a cell); k-omega with ``drag_damping`` adds the drag sink of the turbulence
-(Hsu, Jenkins & Liu 2004; forms.turbulence) with the beta set for the step (needs implicit_drag=True).
+(Hsu, Jenkins & Liu 2004; forms.turbulence) with the beta set for the step (needs implicit_drag=True);
+k-omega with ``bed_length_limit`` bounds its turbulence length by that l_m (forms.turbulence).
 """
 from __future__ import annotations
 
@@ -127,7 +128,7 @@ class ColumnSolver:
             self.beta_U_s = fem.Function(self.Q, name="beta_U_s")
         self._beta_solved = None
         self.l_m = None  # bed-integral mixing length [m] (P2), recomputed from eps_f before each solve
-        if cfg.closure == "mixing-length" and cfg.mixing_length == "bed-integral":
+        if (cfg.closure == "mixing-length" and cfg.mixing_length == "bed-integral") or cfg.bed_length_limit:
             self.l_m = fem.Function(fem.FunctionSpace(self.mesh, ("Lagrange", 2)), name="l_m")
             self._lm_y = self.l_m.function_space.tabulate_dof_coordinates()[:, 0].copy()
             self._eps_y = self.Q.tabulate_dof_coordinates()[:, 0].copy()
@@ -152,15 +153,16 @@ class ColumnSolver:
             u_n, k_n, W_n = ufl.split(self.w_n)
             u_nm1, k_nm1, W_nm1 = ufl.split(self.w_nm1)
             coef = WILCOX2006_LOW_RE if cfg.low_re else WILCOX2006
-            nu_t = eddy_viscosity_k_omega(k, ufl.exp(W), u.dx(0), nu, coef)
+            l_bed = self.l_m if cfg.bed_length_limit else None
+            nu_t = eddy_viscosity_k_omega(k, ufl.exp(W), u.dx(0), nu, coef, l_bed)
             damping = None
             if cfg.drag_damping:  # Hsu, Jenkins & Liu (2004) drag sink, beta at t + dt from the coupling
                 damping = (self.beta * (1.0 - cfg.drag_t_mf) / self._rho, cfg.drag_c3_omega)
             r_k, r_w = k_omega_residuals(k, W, phi, psi, u.dx(0), ((k_n, W_n), (k_nm1, W_nm1)), eps, nu,
                                          self._dt, self._coeffs, coef, switch_state=(k_n, W_n),
-                                         drag=damping)
+                                         drag=damping, l_bed=l_bed)
             extra = r_k + r_w
-            self._nu_t_state = eddy_viscosity_k_omega(k_n, ufl.exp(W_n), u_n.dx(0), nu, coef)
+            self._nu_t_state = eddy_viscosity_k_omega(k_n, ufl.exp(W_n), u_n.dx(0), nu, coef, l_bed)
         else:
             u, v = self.w, ufl.TestFunction(self.W)
             u_n, u_nm1 = self.w_n, self.w_nm1

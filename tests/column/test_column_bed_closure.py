@@ -120,6 +120,46 @@ def test_mixing_length_options_are_validated():
         ColumnSolver(ColumnConfig(closure="k-omega", drag_damping=True))
 
 
+# ---- k-omega bed length limit -----------------------------------------------------------------------
+def k_omega_over_ramp_bed(limit: bool, steps: int = 250):
+    """The wave's first 0.25 s over ramp_bed (packed below 2 mm) with a stiff bed's drag, k-omega."""
+    cfg = dict(closure="k-omega", n_cells=150, grading=0.0, dt=1e-3, bed_length_limit=limit)
+    solver = ColumnSolver(ColumnConfig(**cfg), implicit_drag=True)
+    yq = solver.Q.tabulate_dof_coordinates()[:, 0]
+    solver.eps_f.x.array[:] = 1.0 - ramp_bed(yq)
+    solver.beta.x.array[:] = 5e5 * ramp_bed(yq) / 0.6
+    for _ in range(steps):
+        solver.step()
+    return solver
+
+
+def test_bed_length_limit_removes_eddies_from_the_packed_bed():
+    free, limited = k_omega_over_ramp_bed(False), k_omega_over_ramp_bed(True)
+    y, lm = lm_at_dofs(limited)
+    assert np.max(np.abs(lm - ramp_bed_length(y))) <= 1e-15        # the bed-integral l, as tested above
+    yc, nu_free = free.profile("nu_t")
+    _, nu_lim = limited.profile("nu_t")
+    _, k_lim = limited.profile("k")
+    _, om_lim = limited.profile("omega")
+    packed = yc < 0.002
+    # without the limit k-omega's eddies fill the packed bed; with it nu_t is exactly 0 where l = 0
+    assert nu_free[packed].max() > 1e-3 * nu_free.max()
+    assert np.all(nu_lim[packed] == 0.0)
+    # the limit only ever lowers nu_t below k / omega (same state; the stress limiter's omega~ >= omega)
+    assert np.all(nu_lim <= np.maximum(k_lim, 0.0) / om_lim * (1 + 1e-9) + 1e-18)
+    # and it acts only near the bed: 3 cm up (l = kappa (y - 4 mm) > k-omega's length) nu_t is as free
+    far = yc > 0.03
+    assert nu_lim[far].min() > 0.5 * limited.config.nu
+    np.testing.assert_allclose(nu_lim[far], nu_free[far], rtol=0.3)
+
+
+def test_bed_length_limit_is_validated():
+    with pytest.raises(ValueError, match=r"ColumnConfig\.bed_length_limit = .*closure = k-omega"):
+        ColumnConfig(closure="mixing-length", bed_length_limit=True)
+    with pytest.raises(ValueError, match=r"ColumnConfig\.bed_length_limit = "):
+        ColumnConfig(closure="k-omega", bed_length_limit="yes")
+
+
 # ---- k-omega drag damping -------------------------------------------------------------------------
 RHO = 1000.0
 

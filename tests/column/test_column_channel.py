@@ -85,6 +85,14 @@ def test_k_omega_within_5_percent_from_y_plus_30(mkm, steady_k_omega):
     assert u_plus_error(steady_k_omega, mkm, 30.0).max() <= 0.05
 
 
+def test_bed_length_limit_is_inactive_in_a_clear_channel(steady_k_omega):
+    # eps_f = 1: l = kappa y, never below k-omega's own length sqrt(k)/(beta*^(1/4) omega) here
+    limited = channel_solver(bed_length_limit=True)
+    limited.run_to_steady(tol=1e-9, max_steps=2000)
+    y = np.geomspace(0.2, RE_TAU, 60) / RE_TAU
+    np.testing.assert_allclose(limited.sample(y), steady_k_omega.sample(y), rtol=1e-9)
+
+
 def test_k_omega_profile_is_mesh_converged(mkm, steady_k_omega):
     fine = channel_solver(n_cells=128, turbulence_degree=2)
     fine.run_to_steady(tol=1e-9, max_steps=2000)

@@ -11,6 +11,11 @@ turbulence, and in an independent check with omega (not ln omega) as unknown. Th
 Wilcox (2006) model reaches the log law (kappa = 0.40, B ~ 5.3) only near y+ ~ 60, while the DNS at this
 low Re_tau sits above it in 30 < y+ < 60. So the issue's bound, 5 % for y+ > 30, holds here for y+ >= 50;
 the strict form is kept as an expected failure so that a model change that meets it shows up.
+Neither part of the 2006 model is the cause: without its stress limiter (C_lim = 0) the profile is the
+same, without cross diffusion (sigma_do = 0) the deficit at y+ = 30 is the same 7.2 % (centreline 4.2 %),
+and the 1988 coefficients (alpha 5/9, beta 3/40, sigma = sigma* = 1/2) are further off (8.7 % at
+y+ = 30, 5.9 % at the centreline). A van Driest mixing length (A+ = 26, capped at 0.09 H) gives 8.1 %
+at y+ = 25-35, the same as an independent ODE integration of it to 4 digits.
 
 Wilcox's (2006) low-Reynolds-number variant (ColumnConfig.low_re, sec. 4.9.1 of his book) does not help
 the mean profile. Max |U+ - U+_MKM| / U+_MKM, 64 P2 cells (P1 turbulence) / 128 P2 cells (P2 turbulence):

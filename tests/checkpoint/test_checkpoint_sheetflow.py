@@ -29,8 +29,10 @@ def cache(tmp_path_factory):
 
 #: the small scenes' extra state: the control's pressure-gradient correction and each grain's dispersion
 SMALL_SCENE_STATE = ["coupling.dispersion=true", 'fluid.column.forcing_control="free-stream"']
-#: the small scenes' closure now: k-omega (k, ln omega and the cross-diffusion switch) over the grains
-SMALL_SCENE_K_OMEGA = ['fluid.column.closure="k-omega"', 'fluid.column.forcing_control="free-stream"']
+#: the small scenes' closure: k-omega (k, ln omega and the cross-diffusion switch) over the grains, its
+#: length bounded by the bed-integral mixing length of the grains' eps_f
+SMALL_SCENE_K_OMEGA = ['fluid.column.closure="k-omega"', 'fluid.column.forcing_control="free-stream"',
+                       "fluid.column.bed_length_limit=true"]
 
 
 def argv(out, cache, extra=()):

@@ -77,6 +77,7 @@ def test_small_cases_have_the_table1_grains_and_bed_depth(case):
     assert small.fluid.forcing == full.fluid.forcing
     col = small.fluid.column  # k-omega without the drag sink, as the paper's SGS model has none
     assert small.fluid.mode == "column" and col.closure == "k-omega" and not col.drag_damping
+    assert col.bed_length_limit      # no eddies inside the packed bed (fourth screening)
     assert col.forcing_control == "free-stream" and not small.coupling.dispersion
     assert small.coupling.implicit_drag and small.fluid.column.H == 0.075
 

@@ -84,7 +84,8 @@ def total_normal_force(n: int, i, j, fn, *, ids=None) -> np.ndarray:
 
     fn: normal force [N], (M, 3) vectors or (M,) magnitudes; i, j: pair ids (M,). In a bed at rest it grows
     with depth like the weight the grain carries (about twice the submerged weight of the grains above it,
-    over the area of one grain), which is why figure 9 peaks near 10 m g in a bed 15-20 d deep.
+    over the area of one grain): the density per decade of total / (m g) peaks at 8.9 on the 15 d bed of
+    sheetflow-case2-small and 17.8 on case 1's 20 d bed (benchmarks/results), the paper's figure 9 near 10.
     """
     fn = np.asarray(fn, dtype=np.float64)
     mag = np.linalg.norm(fn.reshape(-1, 3), axis=1) if fn.ndim == 2 else np.abs(fn)

@@ -148,14 +148,15 @@ def test_total_normal_force_grows_with_the_weight_carried(frictionless_bed):
     ym = y[mobile]
     low, high = ym <= np.quantile(ym, 0.25), ym >= np.quantile(ym, 0.75)
     ratio = total[mobile] / (mass[mobile] * g)
-    print(f"sum |F_n| / m g: lowest quarter {ratio[low].mean():.2f}, highest quarter {ratio[high].mean():.2f}")
+    print(f"sum |F_n| / m g: lowest quarter {ratio[low].mean():.2f}, "
+          f"highest quarter {ratio[high].mean():.2f}")
     assert ratio[low].mean() > 1.5 * ratio[high].mean()
     assert np.all(ratio >= 1.0 - 1e-4)  # at least its own weight: |sum F| <= sum |F|
 
 
 def test_log_probability_density_of_a_log_normal_sample():
     rng = np.random.default_rng(7)
-    v = 10.0 ** rng.normal(1.0, 0.3, 200000)          # log10 v ~ N(1, 0.3): the density per decade peaks at 10
+    v = 10.0 ** rng.normal(1.0, 0.3, 200000)   # log10 v ~ N(1, 0.3): the density per decade peaks at 10
     edges = np.logspace(-2.0, 3.0, 51)
     centres, pdf = log_probability_density(np.concatenate([v, [0.0, -1.0, np.nan]]), edges)
     assert np.sum(pdf * np.diff(np.log10(edges))) == pytest.approx(1.0, rel=1e-12)

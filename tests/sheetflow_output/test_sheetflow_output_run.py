@@ -190,8 +190,8 @@ def test_report_reads_back_the_run(run):
     np.testing.assert_allclose(pool[-mob.sum():], ref, rtol=1e-6)        # float32 pool
     counts, edges = np.histogram(np.log10(pool[pool > 0]), bins=np.linspace(-2.0, 3.0, 51))
     peak = 10.0 ** (0.5 * (edges[counts.argmax()] + edges[counts.argmax() + 1]))
-    row = rows["PDF peak of a grain's total normal contact force (sum of its F_n magnitudes) / (m g) at t/T = 0 "
-               "(per decade)"]
+    row = rows["PDF peak of a grain's total normal contact force (sum of its F_n magnitudes) / (m g) "
+               "at t/T = 0 (per decade)"]
     assert float(row[0]) == 10.0 and float(row[1]) == pytest.approx(peak, rel=1e-3)
     assert row[3].startswith("pass" if abs(peak / 10.0 - 1.0) <= 0.5 else "FAIL")
     assert result["sheetflow"]["micro"]["0.00"]["fn_total_over_mg_pdf_peak"] == pytest.approx(peak, rel=1e-9)

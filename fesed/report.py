@@ -102,12 +102,8 @@ def load_run(run_dir) -> dict:
     stats = {}
     for tag, m in micro.items():
         try:
-            pool = {k: m[f"pool_{k}"] for k in ("phi_v", "cn", "fn_over_mg")}
-            pool["fn_total_over_mg"] = m.get("pool_fn_total_over_mg")
-            if pool["fn_total_over_mg"] is None:  # a run from before the per-grain total: its last capture
-                pool["fn_total_over_mg"] = _total_force_of_snapshot(m)
-                m["fn_total_from_snapshot"] = True
-            stats[tag] = micro_statistics(pool)
+            pooled = {k[len("pool_"):]: v for k, v in m.items() if k.startswith("pool_")}
+            stats[tag] = micro_statistics(pooled)
         except Exception as e:  # noqa: BLE001 - reported, not fatal
             data["problems"].append(f"micromechanics statistics of t/T = {tag} not recomputed: "
                                     f"{type(e).__name__}: {e}")
@@ -115,15 +111,6 @@ def load_run(run_dir) -> dict:
     if len(stats) < len(micro):
         data["micro"] = {t: m for t, m in micro.items() if t in stats}
     return data
-
-
-def _total_force_of_snapshot(m: dict) -> np.ndarray:
-    """sum |F_n| / (m g) of the mobile grains of a micro_*.npz's saved snapshot."""
-    from fesed.micromechanics import total_normal_force
-
-    n = len(m["x"])
-    total = total_normal_force(n, m["i"], m["j"], m["fn"]) / (np.asarray(m["mass"]) * float(m["g"]))
-    return total[~np.asarray(m["frozen"], dtype=bool)]
 
 
 def nearest_case(diameter: float) -> tuple[str, float]:
@@ -191,15 +178,14 @@ def comparison_rows(data: dict) -> list[dict]:
             ("fn_total_over_mg", "PDF peak of a grain's total normal contact force (sum of its F_n "
              "magnitudes) / (m g) at t/T = 0 (per decade)", FN_PEAK, FN_TOL, True)):
         if zero not in stats or stats[zero][key][2] is None:
-            rows.append(_row(label, ref, None, None, "n/a: no capture at t/T = 0"))
+            rows.append(_row(label, ref, None, None, "n/a: no capture at t/T = 0" if zero not in stats
+                             else "n/a: the capture at t/T = 0 holds no values of it"))
             continue
         v = stats[zero][key][2]
         d = v - ref
         ok = abs(d) <= (tol * ref if relative else tol)
         tol_txt = f"{100 * tol:.0f}%" if relative else f"{tol:g}"
         flag0 = " (spin-up data only)" if bool(micro[zero]["spin_up_only"]) else ""
-        if key == "fn_total_over_mg" and micro[zero].get("fn_total_from_snapshot"):
-            flag0 += " (the last capture only: this run saved no per-grain pool)"
         rows.append(_row(label, ref, v, d, f"{'pass' if ok else 'FAIL'}: tolerance {tol_txt}{flag0}"))
     if zero in stats and stats[zero]["fn_over_mg"][2] is not None:
         # per contact the density falls from small forces (the exponential tail of granular force

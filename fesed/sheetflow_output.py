@@ -355,22 +355,18 @@ def micro_statistics(pool: dict) -> dict:
     from fesed.micromechanics import cn_vs_voronoi, log_probability_density, probability_density
 
     out = {}
-    for key, vals, bins in (("phi_v", pool["phi_v"], VORONOI_BINS), ("cn", pool["cn"], CN_BINS),
-                            ("fn_over_mg", pool["fn_over_mg"], FN_BINS)):
-        vals = np.asarray(vals, dtype=float)
+    for key, bins, log in (("phi_v", VORONOI_BINS, False), ("cn", CN_BINS, False),
+                           ("fn_over_mg", FN_BINS, False), ("fn_total_over_mg", FN_TOTAL_BINS, True)):
+        vals = np.asarray(pool.get(key, ()), dtype=float)   # no per-grain total in runs made before it
         if vals.size == 0:
             out[key] = (np.zeros(0), np.zeros(0), None)
             continue
-        centres, pdf = probability_density(vals, bins, range=(bins[0], bins[-1]))
+        centres, pdf = (log_probability_density(vals, bins) if log
+                        else probability_density(vals, bins, range=(bins[0], bins[-1])))
         centres, pdf = np.asarray(centres, dtype=float), np.asarray(pdf, dtype=float)
         ok = np.isfinite(pdf) & (pdf > 0)
         peak = float(centres[int(np.argmax(np.where(ok, pdf, -1.0)))]) if ok.any() else None
         out[key] = (centres, pdf, peak)
-    out["fn_total_over_mg"] = (np.zeros(0), np.zeros(0), None)
-    if "fn_total_over_mg" in pool and np.any(np.asarray(pool["fn_total_over_mg"]) > 0):
-        centres, pdf = log_probability_density(pool["fn_total_over_mg"], FN_TOTAL_BINS)
-        ok = np.isfinite(pdf) & (pdf > 0)
-        out["fn_total_over_mg"] = (centres, pdf, float(centres[int(np.argmax(np.where(ok, pdf, -1.0)))]))
     rel = cn_vs_voronoi(np.asarray(pool["cn"], float), np.asarray(pool["phi_v"], float), CN_VORONOI_BINS)
     out["cn_vs_phi_v"] = tuple(np.asarray(r, dtype=float) for r in rel)
     return out

@@ -261,7 +261,7 @@ def _draw(number: int, data: dict, path: Path) -> bool:
         plot_cn_vs_voronoi([stats[t]["cn_vs_phi_v"][:2] for t in tags], ph, path)
     else:
         plot_force_pdf([stats[t]["fn_over_mg"][:2] for t in tags], ph, path,
-                       totals=[stats[t].get("fn_total_over_mg", (np.zeros(0),) * 2)[:2] for t in tags])
+                       totals=[stats[t]["fn_total_over_mg"][:2] for t in tags])
     return True
 
 

@@ -3,8 +3,9 @@
 
 Part "channel": the half channel of Moser, Kim & Mansour (1999) at Re_tau = 178 in wall units (H = 1,
 u_tau = 1, nu = 1/178.12, (1/rho) dp/dx = -1), free slip at the centreline, run to a steady state with BDF2
-(dt = 0.5 H/u_tau) from Reichardt's wall law, with k-omega (Wilcox 2006) and the van Driest mixing length
-(cap 0.09 H). Reported: wall time of the run (JIT compilation is done by a warm-up and not timed), steps,
+(dt = 0.5 H/u_tau) from Reichardt's wall law, with k-omega (Wilcox 2006), Spalart-Allmaras (SA-noft2) and
+the van Driest mixing length (cap 0.09 H). Reported: wall time of the run (JIT compilation is done by a
+warm-up and not timed), steps,
 Newton iterations, and the U+ error against ../shared/data/mkm_channel_retau180 (max relative error for
 y+ > 30 and y+ > 50, and at the centreline).
 
@@ -13,7 +14,8 @@ T = 5 s, H = 75 mm, nu = 1e-6 m^2/s) over a ladder of resolutions (n_cells, T/dt
 started from the exact periodic state: max error over one period (20 sampled times, 8 points per cell)
 relative to max |u_inf|, against the wall time of that period.
 
-Part "wave": k-omega over the same wave on a smooth bed resolved to the wall (120 cells, grading 3.5):
+Part "wave": k-omega and Spalart-Allmaras over the same wave on a smooth bed resolved to the wall (120 cells,
+grading 3.5):
 wall time per period, Newton iterations per step, peak friction velocity, and the period-mean velocity at
 the top for the first periods (the turbulent, asymmetric wave drives a mean current; the laminar start
 itself adds none).
@@ -86,8 +88,8 @@ def stokes_error(n_cells: int, steps_per_period: int) -> dict:
             "run_s_per_period": run}
 
 
-def wave(periods: int) -> dict:
-    cfg = ColumnConfig(closure="k-omega", n_cells=120, grading=3.5)
+def wave(periods: int, closure: str = "k-omega") -> dict:
+    cfg = ColumnConfig(closure=closure, n_cells=120, grading=3.5)
     solver = ColumnSolver(cfg)
     tops, taus = [], []
 
@@ -123,9 +125,11 @@ def main() -> None:
         "benchmark": "column_channel",
         "mkm_data": str(MKM) if mkm is not None else None,
         "channel": [channel("k-omega", mkm), channel("k-omega", mkm, n_cells=128),
+                    channel("spalart-allmaras", mkm), channel("spalart-allmaras", mkm, n_cells=128),
                     channel("mixing-length", mkm, lm_max=0.09)],
         "stokes": [stokes_error(n, s) for n, s in ladder],
         "wave_k_omega": wave(1 if a.quick else 4),
+        "wave_spalart_allmaras": wave(1 if a.quick else 4, "spalart-allmaras"),
     }
     st = res["stokes"]
     err = [row["max_err_over_amplitude"] for row in st]

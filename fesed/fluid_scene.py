@@ -146,6 +146,7 @@ class _ColumnRun(_SolverRun):
         self.names = (
             ["ux"]
             + (["k", "nu_t"] if cfg.closure == "k-omega" else [])
+            + (["nu_tilde", "nu_t"] if cfg.closure == "spalart-allmaras" else [])
             + (["nu_t"] if cfg.closure == "mixing-length" else [])
         )
         self.rows: dict[str, list[np.ndarray]] = {n: [] for n in self.names}
@@ -177,7 +178,7 @@ class _ColumnRun(_SolverRun):
         return int(imap.size_global * self.solver.W.dofmap.index_map_bs)
 
     def failure(self, e) -> dict:
-        sub = "komega" if self.closure == "k-omega" else "momentum"
+        sub = {"k-omega": "komega", "spalart-allmaras": "sa"}.get(self.closure, "momentum")
         what = str(e).split(f"field {e.field!r}: ", 1)[
             -1
         ]  # "1DV column: step n (from t = ..), field 'k': what"

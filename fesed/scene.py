@@ -362,7 +362,9 @@ _COLUMN_METADATA: dict[str, dict[str, Any]] = {
         "derived": "fluid.forcing.period / 200 (wave forcing; required with a pressure gradient)",
     },
     "closure": {
-        "doc": "turbulence closure: laminar, k-omega (Wilcox 2006) or mixing-length (see mixing_length)",
+        "doc": "turbulence closure: laminar, k-omega (Wilcox 2006), spalart-allmaras (Spalart & Allmaras "
+        "1994, SA-noft2; wall distance = height above y = 0: clear fluid over a smooth wall) or "
+        "mixing-length (see mixing_length)",
         "range": str(CLOSURES),
     },
     "t0": {"doc": "initial time", "units": "s"},
@@ -382,6 +384,11 @@ _COLUMN_METADATA: dict[str, dict[str, Any]] = {
         "range": "(0, inf)",
     },
     "low_re": {"doc": "k-omega: Wilcox's (2006) low-Reynolds-number variant (resolved walls)"},
+    "quadrature_degree": {
+        "doc": "spalart-allmaras: Gauss quadrature degree of its forms",
+        "units": "1",
+        "range": "[2, 30]",
+    },
     "ks": {"doc": "Nikuradse roughness of the bed (0: smooth wall)", "units": "m", "range": "[0, inf)"},
     "kappa": {"doc": "von Karman constant (mixing length, wall law)", "units": "1", "range": "(0, inf)"},
     "a_plus": {"doc": "van Driest damping constant A+", "units": "1", "range": "(0, inf)"},

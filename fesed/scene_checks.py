@@ -186,6 +186,10 @@ def _check_coupling(scene: Scene) -> list[str]:
     if c.dispersion and fl.mode != "column":
         errs.append("coupling.dispersion = true: allowed only with fluid.mode = \"column\" (a RANS fluid; the "
                     f"channel's LES resolves its eddies; fluid.mode = {fl.mode!r})")
+    if fl.mode == "column" and fl.column.closure == "spalart-allmaras":
+        errs.append('fluid.column.closure = "spalart-allmaras": its wall distance is the height above y = 0, '
+                    "not above a bed of grains; in a coupled scene use k-omega (with bed_length_limit) or "
+                    "mixing-length (bed-integral)")
     if fl.mode == "channel" and c.inflow != 0.0:
         errs.append(f"coupling.inflow = {fmt(c.inflow)} m/s: an inflow needs the 1DV column (fluid.mode = "
                     f'"column"); the channel is closed at the bed')
@@ -552,6 +556,7 @@ COLUMN_PREFIXES = {
     "laminar": "fesed_column_momentum_",
     "mixing-length": "fesed_column_momentum_",
     "k-omega": "fesed_column_komega_",
+    "spalart-allmaras": "fesed_column_sa_",
 }
 _FORCING_KEYS = ("u1", "u2", "period", "dpdx")
 
@@ -782,7 +787,10 @@ def active_models(fl: Fluid, cfg: ChannelConfig | ColumnConfig) -> dict:
                     + (", bed length limit" if cfg.bed_length_limit else "") + ")")
     elif closure == "mixing-length":
         closure += " (bed integral)" if cfg.mixing_length == "bed-integral" else " (van Driest)"
-    turb = f", P{cfg.turbulence_degree} (k, ln omega)" if cfg.closure == "k-omega" else ""
+    elif closure == "spalart-allmaras":
+        closure += " (SA-noft2, wall distance y)"
+    turb = {"k-omega": f", P{cfg.turbulence_degree} (k, ln omega)",
+            "spalart-allmaras": f", P{cfg.turbulence_degree} (nu tilde)"}.get(cfg.closure, "")
     return {
         "fluid_mode": "column",
         "solver": "fesed.column.ColumnSolver",
@@ -867,9 +875,10 @@ def derive_fluid(scene: Scene) -> FluidDerived:
     else:
         u_tau = math.sqrt(height * abs(f.dpdx) / rho)
         facts.update(u_tau=u_tau, re_tau=u_tau * height / nu, bed_cell_y_plus=bed * u_tau / nu)
-        if not channel and cfg.closure == "k-omega" and cfg.ks == 0 and bed * u_tau / nu > 1.0:
+        if (not channel and cfg.closure in ("k-omega", "spalart-allmaras") and cfg.ks == 0
+                and bed * u_tau / nu > 1.0):
             warnings.append(
-                f"the bed cell is at y+ = {bed * u_tau / nu:.3g}; the smooth-wall k-omega "
+                f"the bed cell is at y+ = {bed * u_tau / nu:.3g}; the smooth-wall {cfg.closure} "
                 f"condition expects a resolved wall (y+ < 1: raise fluid.column.grading or n_cells)"
             )
     return FluidDerived(

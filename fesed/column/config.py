@@ -5,7 +5,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, Optional, Union
 
-CLOSURES = ("laminar", "k-omega", "mixing-length")
+CLOSURES = ("laminar", "k-omega", "spalart-allmaras", "mixing-length")
 MIXING_LENGTHS = ("van-driest", "bed-integral")
 GRAIN_VELOCITIES = ("point", "filtered")
 STARTS = ("auto", "laminar-periodic", "rest", "wall-law")
@@ -32,7 +32,8 @@ class ColumnConfig:
     nu: float = 1.0e-6               #: kinematic viscosity [m^2/s]
     rho: float = 1000.0              #: fluid density [kg/m^3]
     dt: Optional[float] = None       #: time step [s]; None: period / 200 (wave forcing only)
-    closure: str = "laminar"         #: "laminar" | "k-omega" | "mixing-length"
+    #: "laminar" | "k-omega" | "spalart-allmaras" (clear fluid over a smooth wall at y = 0) | "mixing-length"
+    closure: str = "laminar"
     u1: float = 1.06                 #: first-harmonic free-stream amplitude [m/s] (eq. 12)
     u2: float = 0.22                 #: second-harmonic amplitude [m/s] (eq. 12)
     period: Optional[float] = 5.0    #: wave period T [s]; None: driven by dpdx instead
@@ -43,6 +44,8 @@ class ColumnConfig:
     #: u_ref = u1 + u2 for the wave, else u_tau = sqrt(H |dpdx| / rho)
     intensity_init: float = 1.0e-3   #: [-]
     nut_ratio_init: float = 1.0      #: [-]
+    #: Spalart-Allmaras: Gauss quadrature degree of its forms (UFL's own estimate is in the thousands) [-]
+    quadrature_degree: int = 6
     low_re: bool = False             #: k-omega: Wilcox's (2006) low-Reynolds-number variant (resolved walls)
     ks: float = 0.0                  #: Nikuradse roughness [m]; 0: smooth wall, omega_w = 6 nu/(beta0 y1^2)
     kappa: float = 0.41              #: von Karman constant (mixing length) [-]
@@ -78,7 +81,8 @@ class ColumnConfig:
     #: tolerance, as the piston of a U-tube (O'Donoghue & Wright 2004) fixes the free stream
     forcing_control: str = "none"
     #: PETSc option overrides, full names without the dash: prefixes fesed_column_momentum_ (laminar,
-    #: mixing length) and fesed_column_komega_ (k-omega), e.g. {"fesed_column_komega_snes_max_it": 80}
+    #: mixing length), fesed_column_komega_ (k-omega) and fesed_column_sa_ (Spalart-Allmaras),
+    #: e.g. {"fesed_column_komega_snes_max_it": 80}
     petsc_options: Mapping[str, object] = field(default_factory=dict)
 
     def __post_init__(self):
@@ -91,6 +95,9 @@ class ColumnConfig:
         for name in ("degree", "turbulence_degree"):
             if getattr(self, name) not in (1, 2):
                 _fail(name, getattr(self, name), "1 or 2")
+        if (isinstance(self.quadrature_degree, bool) or not isinstance(self.quadrature_degree, int)
+                or not 2 <= self.quadrature_degree <= 30):
+            _fail("quadrature_degree", self.quadrature_degree, "an integer, 2 <= quadrature_degree <= 30")
         _positive(self, "nu")
         _positive(self, "rho")
         if self.closure not in CLOSURES:
@@ -133,6 +140,8 @@ class ColumnConfig:
             _fail("drag_t_mf", self.drag_t_mf, "0 <= drag_t_mf < 1")
         if not isinstance(self.bed_length_limit, bool):
             _fail("bed_length_limit", self.bed_length_limit, "True | False")
+        if self.closure == "spalart-allmaras" and self.ks != 0.0:
+            _fail("ks", self.ks, "0 with closure = spalart-allmaras (its smooth-wall form only)")
         if self.bed_length_limit and self.closure != "k-omega":
             _fail("bed_length_limit", self.bed_length_limit, "False unless closure = k-omega")
         _finite(self, "drag_c3_omega")

@@ -9,8 +9,10 @@ Algorithm of one ``step()`` (t -> t + dt), BDF2 in time (BDF1 for a first step w
 2. wall values: u_tau (mixing length, rough-wall omega) extrapolated from the last two levels;
 3. sub-solve: "laminar" one linear solve (matrix refactorised only when dt, BDF order or eps_f change,
    prefix ``fesed_column_momentum_``); "mixing-length" Newton on u (same prefix); "k-omega" Newton (SNES)
-   on the coupled (u, k, log omega) system, prefix ``fesed_column_komega_``;
-4. checks (finite fields; k clipped at 0), then the history shift.
+   on the coupled (u, k, log omega) system, prefix ``fesed_column_komega_``; "spalart-allmaras" Newton on
+   the coupled (u, nu tilde) system, prefix ``fesed_column_sa_`` (wall distance d = y, the height above the
+   bed at y = 0: a clear-fluid closure);
+4. checks (finite fields; k and nu tilde clipped at 0), then the history shift.
 
 The coupling sets ``eps_f`` (fluid fraction) and ``F_fp`` (force density on the fluid, x component,
 [N/m^3]) to their values at t + dt before each ``step()``; they are P1 Functions. With
@@ -44,8 +46,9 @@ from fesed.column.mixing import bed_integral_mixing_length
 from fesed.column.reference import free_stream, reichardt_u_plus, stokes_layer
 from fesed.column.subsolve import LinearSubSolve, NewtonSubSolve, SubSolveError
 from fesed.forms.column import BDF1, BDF2, momentum_residual, point_value, wall_shear_rate
-from fesed.forms.turbulence import (WILCOX2006, WILCOX2006_LOW_RE, eddy_viscosity_k_omega,
-                                    eddy_viscosity_mixing_length, k_omega_residuals, van_driest_mixing_length)
+from fesed.forms.turbulence import (SPALART_ALLMARAS, WILCOX2006, WILCOX2006_LOW_RE, eddy_viscosity_k_omega,
+                                    eddy_viscosity_mixing_length, eddy_viscosity_spalart_allmaras,
+                                    k_omega_residuals, spalart_allmaras_residual, van_driest_mixing_length)
 
 
 def _eval(f: fem.Function, pts: np.ndarray, cells: np.ndarray) -> np.ndarray:
@@ -64,11 +67,12 @@ class ColumnSolverError(RuntimeError):
 
 
 class ColumnSolver:
-    """Horizontally averaged VANS momentum on 0 < y < H with a laminar, k-omega or mixing-length closure.
+    """Horizontally averaged VANS momentum on 0 < y < H with a laminar, k-omega, Spalart-Allmaras or
+    mixing-length closure.
 
     State (all dolfinx Functions on ``mesh``):
       w, w_n, w_nm1 -- unknown at t + dt (being solved), t, t - dt: u [m/s], or (u, k [m^2/s^2],
-                       W = ln(omega [1/s])) for k-omega
+                       W = ln(omega [1/s])) for k-omega, or (u, nu tilde [m^2/s]) for Spalart-Allmaras
       u             -- velocity at t [m/s] (a copy of the u part of w_n for k-omega; read it, do not write)
       eps_f, F_fp   -- coefficients at t + dt, set by the coupling: fluid fraction [-], force density
                        [N/m^3]; eps_f = 1, F_fp = 0 unless set
@@ -111,6 +115,12 @@ class ColumnSolver:
             self.Vt, dofs_k = self.W.sub(1).collapse()
             _, dofs_w = self.W.sub(2).collapse()
             self._dofs = {"u": np.asarray(dofs_u), "k": np.asarray(dofs_k), "omega": np.asarray(dofs_w)}
+        elif cfg.closure == "spalart-allmaras":
+            el_t = ufl.FiniteElement("Lagrange", cell, cfg.turbulence_degree)
+            self.W = fem.FunctionSpace(self.mesh, ufl.MixedElement([el_u, el_t]))
+            self.V, dofs_u = self.W.sub(0).collapse()
+            self.Vt, dofs_nt = self.W.sub(1).collapse()
+            self._dofs = {"u": np.asarray(dofs_u), "nu_tilde": np.asarray(dofs_nt)}
         else:
             self.W = self.V = fem.FunctionSpace(self.mesh, el_u)
             n = self.V.dofmap.index_map.size_local + self.V.dofmap.index_map.num_ghosts
@@ -163,6 +173,16 @@ class ColumnSolver:
                                          drag=damping, l_bed=l_bed)
             extra = r_k + r_w
             self._nu_t_state = eddy_viscosity_k_omega(k_n, ufl.exp(W_n), u_n.dx(0), nu, coef, l_bed)
+        elif cfg.closure == "spalart-allmaras":
+            u, nt = ufl.split(self.w)
+            v, phi = ufl.TestFunctions(self.W)
+            u_n, nt_n = ufl.split(self.w_n)
+            u_nm1, nt_nm1 = ufl.split(self.w_nm1)
+            wall_distance = ufl.SpatialCoordinate(mesh)[0]
+            nu_t = eddy_viscosity_spalart_allmaras(nt, nu)
+            extra = spalart_allmaras_residual(nt, phi, u.dx(0), (nt_n, nt_nm1), eps, nu, self._dt,
+                                              self._coeffs, wall_distance)
+            self._nu_t_state = eddy_viscosity_spalart_allmaras(nt_n, nu)
         else:
             u, v = self.w, ufl.TestFunction(self.W)
             u_n, u_nm1 = self.w_n, self.w_nm1
@@ -182,12 +202,17 @@ class ColumnSolver:
         drag = (self.beta, self.beta_U_s) if self.implicit_drag else None
         F = momentum_residual(u, v, (u_n, u_nm1), eps, nu, nu_t, self._G, self.F_fp, self._rho, self._dt,
                               self._coeffs, drag=drag) + extra
+        if cfg.closure == "spalart-allmaras":
+            # UFL's estimate for the nested rational functions of SA is a degree in the thousands; a fixed
+            # rule of degree 6 changes the Re_tau = 178 channel's U+ by 8e-7 relative against degree 12
+            F = ufl.Form([itg.reconstruct(metadata={"quadrature_degree": cfg.quadrature_degree})
+                          for itg in F.integrals()])
         self._F = F
         self._J = ufl.derivative(F, self.w, ufl.TrialFunction(self.W))
         ds = ufl.Measure("ds", domain=mesh, subdomain_data=self.facet_tags)
         self._form_dudy_bed = fem.form(wall_shear_rate(self.u, ds(BED)))
         self._form_u_top = fem.form(point_value(self.u, ds(TOP)))
-        u_new = ufl.split(self.w)[0] if cfg.closure == "k-omega" else self.w
+        u_new = ufl.split(self.w)[0] if self._transport else self.w
         self._form_u_top_new = fem.form(point_value(u_new, ds(TOP)))
         self._form_flux = fem.form(self.u * ufl.dx)
         self._nu_t_expr = (None if self._nu_t_state is None
@@ -200,6 +225,11 @@ class ColumnSolver:
         else:
             self._turbulence_exprs = None
 
+    @property
+    def _transport(self) -> bool:
+        """True for the closures with transported turbulence fields (a mixed unknown)."""
+        return self.config.closure in ("k-omega", "spalart-allmaras")
+
     def _build_subsolve(self):
         cfg = self.config
         bed = self.facet_tags.indices[self.facet_tags.values == BED]
@@ -209,6 +239,9 @@ class ColumnSolver:
             self.bcs = [fem.dirichletbc(zero, dofs[0], self.W.sub(0)),
                         fem.dirichletbc(zero, dofs[1], self.W.sub(1)),
                         self._omega_bc(bed)]
+        elif cfg.closure == "spalart-allmaras":  # u = 0 and nu tilde = 0 at the wall
+            self.bcs = [fem.dirichletbc(zero, fem.locate_dofs_topological(self.W.sub(i), 0, bed),
+                                        self.W.sub(i)) for i in range(2)]
         else:
             self.bcs = [fem.dirichletbc(zero, fem.locate_dofs_topological(self.V, 0, bed), self.V)]
         u_ref = self.velocity_scale
@@ -218,6 +251,11 @@ class ColumnSolver:
         elif cfg.closure == "mixing-length":
             self._sub = NewtonSubSolve(self._F, self._J, self.w, self.bcs, "fesed_column_momentum_",
                                        self.comm, [("u", self._dofs["u"], 1e-6 * u_ref)], cfg.petsc_options)
+        elif cfg.closure == "spalart-allmaras":
+            fields = [("u", self._dofs["u"], 1e-6 * u_ref),
+                      ("nu_tilde", self._dofs["nu_tilde"], 1e-6 * cfg.nu)]
+            self._sub = NewtonSubSolve(self._F, self._J, self.w, self.bcs, "fesed_column_sa_",
+                                       self.comm, fields, cfg.petsc_options)
         else:
             fields = [("u", self._dofs["u"], 1e-6 * u_ref), ("k", self._dofs["k"], 1e-8 * u_ref**2),
                       ("omega", self._dofs["omega"], 1.0)]
@@ -279,6 +317,8 @@ class ColumnSolver:
             self._levels = 1
         if cfg.closure == "k-omega":
             self._initialise_turbulence(start)
+        elif cfg.closure == "spalart-allmaras":
+            self._initialise_nu_tilde(start)
         if self._levels == 1:
             self.w_nm1.x.array[:] = self.w_n.x.array
         self._sync_u()
@@ -309,6 +349,18 @@ class ColumnSolver:
         for level in (self.w_n, self.w_nm1):
             self._set_level(level, "k", k0)
             self._set_level(level, "omega", w0)
+
+    def _initialise_nu_tilde(self, start: str):
+        """wall-law: nt = kappa u_tau y (1 - y/H), the log-layer balance of SA; otherwise nt = 3 nu, the
+        fully turbulent free-stream value of the NASA TMR (nu_t = 0.07 nu), zero at the wall."""
+        cfg = self.config
+        if start == "wall-law":
+            u_tau = self.velocity_scale
+            f = lambda x: SPALART_ALLMARAS.kappa * u_tau * x[0] * (1.0 - x[0] / cfg.H)  # noqa: E731
+        else:
+            f = lambda x: np.where(x[0] > 0.0, 3.0 * cfg.nu, 0.0)  # noqa: E731
+        for level in (self.w_n, self.w_nm1):
+            self._set_level(level, "nu_tilde", f)
 
     def set_velocity(self, f) -> None:
         """Set the velocity at t to f(x) (x: (3, n) points [m] -> [m/s]); the next step is a BDF1 start."""
@@ -479,9 +531,10 @@ class ColumnSolver:
             if self.comm.allreduce(int(bad.sum()), op=MPI.SUM):
                 raise ColumnSolverError(self.step_count + 1, self.t, name,
                                         "non-finite values after the solve")
-        if "k" in self._dofs:
-            idx = self._dofs["k"]
-            arr[idx] = np.maximum(arr[idx], 0.0)
+        for name in ("k", "nu_tilde"):
+            if name in self._dofs:
+                idx = self._dofs[name]
+                arr[idx] = np.maximum(arr[idx], 0.0)
 
     def _shift(self):
         self.w_nm1.x.array[:] = self.w_n.x.array
@@ -549,7 +602,8 @@ class ColumnSolver:
     def turbulence_by_cell(self) -> tuple[np.ndarray, np.ndarray]:
         """k [m^2/s^2] and epsilon [m^2/s^3] at time t at the midpoint of every local cell (cell order).
 
-        k-omega: its k and epsilon = beta* k omega (beta* = 0.09); mixing length: local equilibrium,
+        k-omega: its k and epsilon = beta* k omega (beta* = 0.09); mixing length, Spalart-Allmaras: local
+        equilibrium,
         epsilon = nu_t S^2, k = nu_t S / sqrt(0.09) (fesed.closures.dispersion); laminar: zeros."""
         cells, _ = self._cells_and_midpoints()
         if self._turbulence_exprs is None:
@@ -571,7 +625,8 @@ class ColumnSolver:
     def profile(self, name: str = "ux"):
         """(y, values) at the cell centres, sorted by height (collective, gathered on every rank).
 
-        name: "ux" [m/s], "k" [m^2/s^2], "omega" [1/s], "nu_t" [m^2/s], "eps_f" [-], "F_fp" [N/m^3],
+        name: "ux" [m/s], "k" [m^2/s^2], "omega" [1/s], "nu_tilde" [m^2/s], "nu_t" [m^2/s], "eps_f" [-],
+        "F_fp" [N/m^3],
         "beta" [kg/(m^3 s)] (implicit drag) or "l_m" [m] (bed-integral mixing length).
         """
         cells, ends = self._cells_and_midpoints()
@@ -584,6 +639,8 @@ class ColumnSolver:
             f = self.w_n.sub(1 if name == "k" else 2).collapse()
             vals = _eval(f, pts, cells)
             vals = np.exp(vals) if name == "omega" else vals
+        elif name == "nu_tilde" and name in self._dofs:
+            vals = _eval(self.w_n.sub(1).collapse(), pts, cells)
         elif name == "nu_t":
             vals = (np.zeros(y.size) if self._nu_t_expr is None
                     else self._nu_t_expr.eval(cells).reshape(-1))

@@ -172,12 +172,13 @@ def test_settling_grain_with_added_mass_lift_and_implicit_drag_extended_by_a_res
 
 
 # ------------------------------------------------------------------------------------- fluid scenes
-@pytest.mark.parametrize("scene, t_cut, t_end, every", [
-    ("stokes-layer-1dv", 0.5, 1.0, 0.25),  # laminar: linear solve, BDF2
-    ("channel-les", 10.0, 20.0, 5.0),      # k-omega Newton on (u, k, ln omega)
+@pytest.mark.parametrize("scene, t_cut, t_end, every, extra", [
+    ("stokes-layer-1dv", 0.5, 1.0, 0.25, []),  # laminar: linear solve, BDF2
+    ("channel-les", 10.0, 20.0, 5.0, []),      # k-omega Newton on (u, k, ln omega)
+    ("channel-les", 10.0, 20.0, 5.0, ["--set", "fluid.column.closure=spalart-allmaras"]),  # (u, nu tilde)
 ])
-def test_fluid_column_restarted_is_bit_identical(scene, t_cut, t_end, every, tmp_path, capsys):
-    base = [scene, "--checkpoint-every", str(every), "--set", f"run.output_every={every}"]
+def test_fluid_column_restarted_is_bit_identical(scene, t_cut, t_end, every, extra, tmp_path, capsys):
+    base = [scene, "--checkpoint-every", str(every), "--set", f"run.output_every={every}", *extra]
     full, cut = tmp_path / "full", tmp_path / "cut"
     assert run([*base, "--set", f"run.t_end={t_end}", "--out", str(full)], capsys) == 0
     assert run([*base, "--set", f"run.t_end={t_cut}", "--out", str(cut)], capsys) == 0

@@ -25,6 +25,9 @@ from fesed.column import ColumnConfig, ColumnSolver, ColumnSolverError
     (dict(start="wall-law"), "start"),
     (dict(start="sideways"), "start"),
     (dict(ks=-1e-3), "ks"),
+    (dict(closure="spalart-allmaras", ks=1e-3), "ks"),
+    (dict(closure="spalart-allmaras", quadrature_degree=1), "quadrature_degree"),
+    (dict(quadrature_degree=6.0), "quadrature_degree"),
     (dict(forcing_control="piston"), "forcing_control"),
     (dict(period=None, dpdx=-1.0, dt=1e-3, forcing_control="free-stream"), "forcing_control"),
 ])
@@ -58,3 +61,14 @@ def test_newton_failure_names_a_field_and_options_do_not_leak():
     fresh = ColumnSolver(ColumnConfig(closure="k-omega", n_cells=16, grading=3.0))
     fresh.step()  # the max_it = 1 override stayed with the first solver
     assert fresh.newton_iterations > 1
+
+
+def test_spalart_allmaras_newton_failure_names_its_sub_solve():
+    opts = {"fesed_column_sa_snes_max_it": 1}
+    cfg = ColumnConfig(closure="spalart-allmaras", n_cells=16, grading=3.0, petsc_options=opts)
+    msg = r"step 1 \(from t = 0 s\), field '(u|nu_tilde)': SNES diverged"
+    with pytest.raises(ColumnSolverError, match=msg):
+        ColumnSolver(cfg).step()
+    fresh = ColumnSolver(ColumnConfig(closure="spalart-allmaras", n_cells=16, grading=3.0))
+    fresh.step()
+    assert fresh.newton_iterations > 1 and np.isfinite(fresh.u_top())

@@ -67,6 +67,11 @@ CASES = {
         ["coupling.dispersion=true"],
         ["coupling.dispersion = true: allowed only with fluid.mode = \"column\""],
     ),
+    "spalart-allmaras over a bed of grains": (
+        "sheetflow-case2-small",
+        ['fluid.column.closure="spalart-allmaras"', "fluid.column.bed_length_limit=false"],
+        ['fluid.column.closure = "spalart-allmaras": its wall distance is the height above y = 0'],
+    ),
     "free-stream control without the wave": (
         SG,
         ['fluid.column.forcing_control="free-stream"'],

@@ -42,7 +42,7 @@ OVERRIDE_CASES = {
         [
             'fluid.column.closure = "k-omga"',
             'did you mean "k-omega"',
-            '"laminar", "k-omega", "mixing-length"',
+            '"laminar", "k-omega", "spalart-allmaras", "mixing-length"',
         ],
     ),
     "unknown mode": (

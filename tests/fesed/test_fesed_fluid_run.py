@@ -44,6 +44,20 @@ def test_short_1dv_stokes_layer_run_writes_profiles_and_the_error(in_tmp, capsys
     assert (out / "profiles.png").stat().st_size > 10_000 and s["outputs"]["plot"] == "profiles.png"
 
 
+def test_spalart_allmaras_channel_run_meets_the_mkm_bound(in_tmp, capsys):
+    overrides = ["fluid.column.closure=spalart-allmaras", "run.progress=false"]
+    assert main(["run", "channel-les", "--out", "out"] + _sets(overrides)) == 0
+    assert "closure spalart-allmaras" in capsys.readouterr().out
+    s = _summary(in_tmp / "out")
+    ch = s["measurements"]["channel"]
+    assert s["status"] == "ok" and ch["steady_change"] < 1e-8
+    assert ch["wall_shear_over_u_tau2"] == pytest.approx(1.0, rel=1e-6)
+    assert ch["mkm_max_rel_error_y_plus_gt_30"] <= 0.05   # measured 1.5 %
+    nt, nu_t = (np.asarray(s["profiles"][k]) for k in ("nu_tilde", "nu_t"))
+    assert nt.shape == nu_t.shape == np.shape(s["profiles"]["ux"]) and nt.min() >= 0.0
+    assert np.all(nu_t <= nt + 1e-15)   # nu_t = nu tilde fv1, fv1 < 1
+
+
 def test_short_2d_channel_run_writes_xdmf_and_layer_averaged_profiles(in_tmp, capsys):
     overrides = ["run.t_end=0.25", "run.progress=false", "fluid.channel.ny=16", "fluid.channel.grading=8.0"]
     assert main(["run", TWO_D, "--out", "out"] + _sets(overrides)) == 0

@@ -250,7 +250,7 @@ def build(args, nx, ny, nz, cell, sgs_model="keqn", quadrature="args", rtol="arg
                         scheme=SchemeConfig(scheme="ipcs", convection="newton", quadrature_degree=quadrature,
                                             convection_form=args.convection_form,
                                             petsc_options=petsc_options(rtol)),
-                        sgs=SGSConfig(model=sgs_model, k_init=args.k_init))
+                        sgs=SGSConfig(model=sgs_model, k_init=args.k_init, wall_damping=args.wall_damping))
     cfg = ChannelConfig(length=args.lx, height=1.0, depth=args.lz, nx=nx, ny=ny, nz=nz, grading=args.grading,
                         cell=cell, fluid=fluid, forcing=SteadyForcing(1.0), start="rest")
     ch = VANSChannel(cfg)
@@ -433,7 +433,8 @@ def run(args) -> dict:
                                        "dy_wall": float(edges[1] / 2 * RE_TAU),
                                        "dy_top": float((edges[-1] - edges[-2]) / 2 * RE_TAU)},
                  "scheme": f"IPCS rotational, BDF2, newton-linearised {args.convection_form} convection",
-                 "sgs": {"model": args.sgs, "Ck": 0.094, "Ce": 1.048, "delta": "cube root of cell volume",
+                 "sgs": {"model": args.sgs, "Ck": 0.094, "Ce": 1.048, "delta": "cube root of cell volume"
+                         + (", van Driest damped (A+ 26, C_delta 0.158)" if args.wall_damping == "van-driest" else ""),
                          "k_init": args.k_init},
                  "restart": restart,
                  "start": "Reichardt wall law + curl of random vector potential "
@@ -742,6 +743,8 @@ def main(argv=None) -> int:
                     help="KSP rtol of momentum, correction, pressure update and k (0: the solver's 1e-8)")
     ap.add_argument("--k-init", type=float, default=1e-2)
     ap.add_argument("--sgs", default="keqn", choices=("keqn", "smagorinsky", "none"))
+    ap.add_argument("--wall-damping", default="none", choices=("none", "van-driest"),
+                    help="SGS filter width near the bed (SGSConfig.wall_damping)")
     ap.add_argument("--convection-form", default="conservative", choices=("skew", "conservative"),
                     help="conservative: no net x-momentum source; skew (the solver's default) removes "
                          "-1/2 <div(w) u_x>, measured comparable to the driving force here")

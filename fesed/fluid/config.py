@@ -22,6 +22,7 @@ CONVECTION_FORMS = ("skew", "conservative")
 FORCING_CONTROLS = ("none", "free-stream")
 PRESSURE_MODELS = ("A", "B")
 SGS_MODELS = ("none", "smagorinsky", "keqn")
+SGS_WALL_DAMPINGS = ("none", "van-driest")
 STARTS = ("stokes", "rest")
 SUBSOLVES = ("momentum", "pressure", "correction", "pressure_update", "sgs", "coupled")
 
@@ -168,9 +169,18 @@ class SGSConfig:
     Cs: float = _p("Smagorinsky coefficient", "1", "(0, inf)", 0.17)
     k_degree: int = _p("polynomial degree of k_sgs", "1", "[1, 2]", 1)
     k_init: float = _p("initial k_sgs (k = 0 is a fixed point of the model)", "m^2/s^2", "(0, inf)", 1e-6)
+    wall_damping: str = _p("filter width near the bed: 'none' (cube root of the cell volume) or 'van-driest' "
+                           "(OpenFOAM's vanDriest delta: min(Delta, kappa/C_delta y (1 - exp(-y+/A+))), y the "
+                           "height above the bed, y+ with the bed-mean friction velocity of the last step)",
+                           None, str(SGS_WALL_DAMPINGS), "none")
+    A_plus: float = _p("van Driest damping constant A+", "1", "(0, inf)", 26.0)
+    C_delta: float = _p("van Driest C_delta (OpenFOAM 0.158: kappa/C_delta y is the log-layer width)", "1",
+                        "(0, inf)", 0.158)
 
     def __post_init__(self):
         _check_choice(self, "model", SGS_MODELS)
+        _check_choice(self, "wall_damping", SGS_WALL_DAMPINGS)
+        _check_positive(self, "A_plus", "C_delta")
         _check_positive(self, "Ck", "Ce", "Cs", "k_init")
         if self.k_degree not in (1, 2):
             _fail("SGSConfig", "k_degree", self.k_degree, "[1, 2]", "1")

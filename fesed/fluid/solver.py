@@ -190,6 +190,18 @@ class VANSSolver:
         self.delta = fem.Function(D, name="Delta")
         self.delta.x.array[: vol.getLocalSize()] = vol.array ** (1.0 / self.dim)
         self.delta.x.scatter_forward()
+        self._delta_geometric = self.delta.x.array.copy()
+        if cfg.wall_damping == "van-driest":
+            if "bed" not in self.domain.markers:
+                raise ValueError("SGSConfig.wall_damping = 'van-driest' needs a 'bed' boundary (y = lo_y) to "
+                                 f"measure heights from; this mesh has {sorted(self.domain.markers)}")
+            # cell-midpoint heights above the bed (DG0 dofs sit at the midpoints) and the bed-mean wall shear
+            self._delta_height = D.tabulate_dof_coordinates()[:, 1] - float(self.domain.lo[1])
+            ds_bed = ufl.Measure("ds", domain=msh, subdomain_data=self.domain.facet_tags)(
+                self.domain.markers["bed"])
+            shear = [self._nu * self.u_n[i].dx(1) * ds_bed for i in range(self.dim) if i != 1]
+            self._bed_shear_forms = [fem.form(f) for f in shear]
+            self._bed_area = self.comm.allreduce(fem.assemble_scalar(fem.form(1.0 * ds_bed)), op=MPI.SUM)
         if cfg.model == "smagorinsky":
             self.nu_sgs = sgs_forms.nu_smagorinsky(self.u_adv, self.delta, cfg.Cs)
             return
@@ -371,6 +383,24 @@ class VANSSolver:
             if self.comm.allreduce(local, op=MPI.LOR):
                 self._changed["eps"] = True
                 self._beta_at_assembly = arr.copy()
+
+        if self.delta is not None and self.config.sgs.wall_damping == "van-driest":
+            self._damp_filter_width()
+
+    def friction_velocity(self) -> float:
+        """sqrt(|tau_bed| / rho) [m/s] from the bed-mean wall shear of u_n (van Driest damping only)."""
+        tau = [self.comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM) / self._bed_area
+               for f in self._bed_shear_forms]
+        return float(np.hypot.reduce(np.abs(tau))) ** 0.5
+
+    def _damp_filter_width(self) -> None:
+        """Delta = min(Delta_cell, kappa/C_delta y (1 - exp(-y+/A+))) (OpenFOAM's vanDriestDelta; van Driest
+        1956): the SGS viscosity vanishes at the bed like the turbulence it models, instead of ~ Delta_cell."""
+        cfg = self.config.sgs
+        y = self._delta_height
+        y_plus = y * self.friction_velocity() / float(self._nu.value)
+        damped = 0.41 / cfg.C_delta * y * (1.0 - np.exp(-y_plus / cfg.A_plus))
+        self.delta.x.array[:] = np.minimum(self._delta_geometric, damped)
 
     def needs_assembly(self, deps: set[str]) -> bool:
         """True when a coefficient in ``deps`` ('bdf', 'eps', 'always') changed for this step."""

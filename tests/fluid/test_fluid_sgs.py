@@ -70,3 +70,41 @@ def test_sgs_models_run_in_the_channel(model):
         assert s.k_sgs.x.array.min() >= 0.0 and np.isfinite(s.k_sgs.x.array).all()
         assert "k_sgs" in s.fields()
         assert np.allclose(ch.averager.average(s.k_sgs)[0] >= 0, True)
+
+
+@pytest.mark.parametrize("cell", ["tetrahedron", "triangle"])
+def test_van_driest_filter_width_follows_the_bed_shear(cell):
+    """u = (gamma y, 0, 0): bed shear nu gamma, u_tau = sqrt(nu gamma); Delta = min(Delta_cell,
+    kappa/C_delta y (1 - exp(-y u_tau / (nu A+)))) at every cell midpoint, Delta_cell far from the bed."""
+    three_d = cell == "tetrahedron"
+    nu, gamma, height = 1e-6, 400.0, 0.01   # u_tau = 0.02 m/s, y+ = 200 at the top
+    extent = dict(depth=0.01, nz=2) if three_d else dict(depth=None)
+    cfg = ChannelConfig(length=0.02, height=height, nx=2, ny=8, grading=3.0, cell=cell,
+                        forcing=SteadyForcing(5.0), start="rest", **extent,
+                        fluid=FluidConfig(nu=nu, dt=2e-3, sgs=SGSConfig(
+                            model="keqn", wall_damping="van-driest", A_plus=26.0, C_delta=0.158)))
+    s = VANSChannel(cfg).solver
+    dim = 3 if three_d else 2
+    u_tau = np.sqrt(nu * gamma)
+    s.u_n.interpolate(lambda x: np.stack([gamma * x[1]] + [0 * x[1]] * (dim - 1)))
+    assert s.friction_velocity() == pytest.approx(u_tau, rel=1e-10)
+    s._prepare(s.t + s.config.dt)
+    D = s.delta.function_space
+    vol = fem.assemble_vector(fem.form(ufl.TestFunction(D) * ufl.dx)).array
+    n = len(vol)
+    y = D.tabulate_dof_coordinates()[:n, 1]
+    cell_width = vol ** (1.0 / dim)
+    damped = 0.41 / 0.158 * y * (1.0 - np.exp(-y * u_tau / (nu * 26.0)))
+    delta = s.delta.x.array[:n]
+    np.testing.assert_allclose(delta, np.minimum(cell_width, damped), rtol=1e-12)
+    y_plus = y * u_tau / nu
+    assert np.all(delta[y_plus < 5.0] < 0.5 * cell_width[y_plus < 5.0])                  # damped at the bed
+    np.testing.assert_allclose(delta[y_plus > 80.0], cell_width[y_plus > 80.0], rtol=1e-12)   # not above
+    assert np.any(y_plus < 5.0) and np.any(y_plus > 80.0)
+
+
+def test_van_driest_damping_keys_are_validated():
+    with pytest.raises(ValueError, match=r"SGSConfig\.wall_damping = 'driest'"):
+        SGSConfig(model="keqn", wall_damping="driest")
+    with pytest.raises(ValueError, match=r"SGSConfig\.A_plus = -1"):
+        SGSConfig(model="keqn", A_plus=-1.0)

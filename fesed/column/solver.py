@@ -51,6 +51,10 @@ from fesed.forms.turbulence import (SPALART_ALLMARAS, WILCOX2006, WILCOX2006_LOW
                                     k_omega_residuals, spalart_allmaras_residual, van_driest_mixing_length)
 
 
+#: the closures with transported turbulence fields: their names in the mixed unknown after u
+TRANSPORTED = {"k-omega": ("k", "omega"), "spalart-allmaras": ("nu_tilde",)}
+
+
 def _eval(f: fem.Function, pts: np.ndarray, cells: np.ndarray) -> np.ndarray:
     """Values of a scalar Function at points (n, 3) in the given local cells, shape (n,)."""
     if len(cells) == 0:
@@ -108,19 +112,16 @@ class ColumnSolver:
         cfg, cell = self.config, self.mesh.ufl_cell()
         el_u = ufl.FiniteElement("Lagrange", cell, cfg.degree)
         self.Q = fem.FunctionSpace(self.mesh, ("Lagrange", 1))
-        if cfg.closure == "k-omega":
+        names = TRANSPORTED.get(cfg.closure)
+        if names:  # a mixed unknown (u, turbulence fields...)
             el_t = ufl.FiniteElement("Lagrange", cell, cfg.turbulence_degree)
-            self.W = fem.FunctionSpace(self.mesh, ufl.MixedElement([el_u, el_t, el_t]))
-            self.V, dofs_u = self.W.sub(0).collapse()
-            self.Vt, dofs_k = self.W.sub(1).collapse()
-            _, dofs_w = self.W.sub(2).collapse()
-            self._dofs = {"u": np.asarray(dofs_u), "k": np.asarray(dofs_k), "omega": np.asarray(dofs_w)}
-        elif cfg.closure == "spalart-allmaras":
-            el_t = ufl.FiniteElement("Lagrange", cell, cfg.turbulence_degree)
-            self.W = fem.FunctionSpace(self.mesh, ufl.MixedElement([el_u, el_t]))
-            self.V, dofs_u = self.W.sub(0).collapse()
-            self.Vt, dofs_nt = self.W.sub(1).collapse()
-            self._dofs = {"u": np.asarray(dofs_u), "nu_tilde": np.asarray(dofs_nt)}
+            self.W = fem.FunctionSpace(self.mesh, ufl.MixedElement([el_u] + [el_t] * len(names)))
+            self._dofs = {}
+            for i, name in enumerate(("u",) + names):
+                space, dofs = self.W.sub(i).collapse()
+                self._dofs[name] = np.asarray(dofs)
+                if i <= 1:
+                    setattr(self, "V" if i == 0 else "Vt", space)
         else:
             self.W = self.V = fem.FunctionSpace(self.mesh, el_u)
             n = self.V.dofmap.index_map.size_local + self.V.dofmap.index_map.num_ghosts
@@ -212,7 +213,7 @@ class ColumnSolver:
         ds = ufl.Measure("ds", domain=mesh, subdomain_data=self.facet_tags)
         self._form_dudy_bed = fem.form(wall_shear_rate(self.u, ds(BED)))
         self._form_u_top = fem.form(point_value(self.u, ds(TOP)))
-        u_new = ufl.split(self.w)[0] if self._transport else self.w
+        u_new = ufl.split(self.w)[0] if self.config.closure in TRANSPORTED else self.w
         self._form_u_top_new = fem.form(point_value(u_new, ds(TOP)))
         self._form_flux = fem.form(self.u * ufl.dx)
         self._nu_t_expr = (None if self._nu_t_state is None
@@ -224,11 +225,6 @@ class ColumnSolver:
             self._turbulence_exprs = (self._nu_t_expr, fem.Expression(abs(u_n.dx(0)), mid))
         else:
             self._turbulence_exprs = None
-
-    @property
-    def _transport(self) -> bool:
-        """True for the closures with transported turbulence fields (a mixed unknown)."""
-        return self.config.closure in ("k-omega", "spalart-allmaras")
 
     def _build_subsolve(self):
         cfg = self.config

@@ -434,7 +434,8 @@ def run(args) -> dict:
                                        "dy_top": float((edges[-1] - edges[-2]) / 2 * RE_TAU)},
                  "scheme": f"IPCS rotational, BDF2, newton-linearised {args.convection_form} convection",
                  "sgs": {"model": args.sgs, "Ck": 0.094, "Ce": 1.048, "delta": "cube root of cell volume"
-                         + (", van Driest damped (A+ 26, C_delta 0.158)" if args.wall_damping == "van-driest" else ""),
+                         + (", van Driest damped (A+ 26, C_delta 0.158)"
+                            if args.wall_damping == "van-driest" else ""),
                          "k_init": args.k_init},
                  "restart": restart,
                  "start": "Reichardt wall law + curl of random vector potential "

@@ -237,8 +237,12 @@ SPALART_ALLMARAS = SpalartAllmaras()
 def eddy_viscosity_spalart_allmaras(nt, nu, c: SpalartAllmaras = SPALART_ALLMARAS):
     """nu_t = max(nt, 0) fv1(chi) [m^2/s], chi = max(nt, 0) / nu; nt [m^2/s], nu [m^2/s]."""
     nt_pos = ufl.max_value(nt, 0.0)
-    chi3 = (nt_pos / nu) ** 3
-    return nt_pos * chi3 / (chi3 + c.cv1**3)
+    return nt_pos * _fv1(nt_pos / nu, c)
+
+
+def _fv1(chi, c: SpalartAllmaras):
+    """SA's wall damping of nu_t, fv1 = chi^3 / (chi^3 + cv1^3) [-]."""
+    return chi**3 / (chi**3 + c.cv1**3)
 
 
 def spalart_allmaras_residual(nt, phi, dudy, hist, eps, nu, dt, coeffs, d,
@@ -259,8 +263,7 @@ def spalart_allmaras_residual(nt, phi, dudy, hist, eps, nu, dt, coeffs, d,
     e, e_n, e_nm1 = eps
     nt_pos = ufl.max_value(nt, 0.0)
     chi = nt_pos / nu
-    fv1 = chi**3 / (chi**3 + c.cv1**3)
-    fv2 = 1.0 - chi / (1.0 + chi * fv1)
+    fv2 = 1.0 - chi / (1.0 + chi * _fv1(chi, c))
     omega = abs(dudy)
     kd2 = c.kappa**2 * d**2
     s_b = nt_pos * fv2 / kd2

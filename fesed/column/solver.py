@@ -116,12 +116,9 @@ class ColumnSolver:
         if names:  # a mixed unknown (u, turbulence fields...)
             el_t = ufl.FiniteElement("Lagrange", cell, cfg.turbulence_degree)
             self.W = fem.FunctionSpace(self.mesh, ufl.MixedElement([el_u] + [el_t] * len(names)))
-            self._dofs = {}
-            for i, name in enumerate(("u",) + names):
-                space, dofs = self.W.sub(i).collapse()
-                self._dofs[name] = np.asarray(dofs)
-                if i <= 1:
-                    setattr(self, "V" if i == 0 else "Vt", space)
+            subs = [self.W.sub(i).collapse() for i in range(1 + len(names))]
+            self.V, self.Vt = subs[0][0], subs[1][0]
+            self._dofs = {name: np.asarray(dofs) for name, (_, dofs) in zip(("u",) + names, subs)}
         else:
             self.W = self.V = fem.FunctionSpace(self.mesh, el_u)
             n = self.V.dofmap.index_map.size_local + self.V.dofmap.index_map.num_ghosts
@@ -631,12 +628,9 @@ class ColumnSolver:
         pts[:, 0] = y
         if name == "ux":
             vals = _eval(self.u, pts, cells)
-        elif name in ("k", "omega") and name in self._dofs:
-            f = self.w_n.sub(1 if name == "k" else 2).collapse()
-            vals = _eval(f, pts, cells)
-            vals = np.exp(vals) if name == "omega" else vals
-        elif name == "nu_tilde" and name in self._dofs:
-            vals = _eval(self.w_n.sub(1).collapse(), pts, cells)
+        elif name in self._dofs and name != "u":  # a transported field: its place after u in the unknown
+            vals = _eval(self.w_n.sub(list(self._dofs).index(name)).collapse(), pts, cells)
+            vals = np.exp(vals) if name == "omega" else vals   # the unknown is ln(omega)
         elif name == "nu_t":
             vals = (np.zeros(y.size) if self._nu_t_expr is None
                     else self._nu_t_expr.eval(cells).reshape(-1))

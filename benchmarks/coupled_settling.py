@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Accuracy and cost of the coupling's sub-cycling: one sand grain settling in still water (1DV column).
 
-The grain (d = 0.27 mm, rho_s = 2650 kg/m^3, water) is released from rest (``fesed.coupled_scene.
+The grain (d = 0.27 mm, rho_s = 2650 kg/m^3, water) is released from rest (``fesed.coupling.build.
 settling_grain``) and followed for t_end = 0.1 s (9 Stokes response times) with the DEM time step fixed at
 2e-6 s and n DEM sub-steps per fluid step, so dt_f = n 2e-6 s (SediFoam's bedload case: n = 100). For each n
 and drag law (Syamlal-O'Brien; Stokes, whose approach is analytic) it reports:
@@ -33,7 +33,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from fesed.closures import drag_law, settling_velocity
-from fesed.coupled_scene import settling_grain
+from fesed.coupling.build import settling_grain
 
 D, RHO_S, RHO_F, MU, G = 0.27e-3, 2650.0, 1000.0, 1.0e-3, 9.81
 DEM_DT = 2e-6

@@ -36,11 +36,11 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from fesed.averaging import AveragingParams
+from fesed.coupling.averaging import AveragingParams
 from fesed.closures import FluidForceConfig
 from fesed.column import ColumnConfig
-from fesed.coupled_scene import BedConfig, column_simulation
-from fesed.coupling import CouplingConfig
+from fesed.coupling.build import BedConfig, column_simulation
+from fesed.coupling.loop import CouplingConfig
 from fesed.dem import ContactParams, lattice_positions
 
 D, RHO_S = 0.27e-3, 2650.0
@@ -67,7 +67,7 @@ def dense_column(layers, *, cells: int, q: float, threads: int | None, spacing: 
 def dense_channel(layers, *, cells: tuple[int, int], threads: int | None, spacing: float = 1.05):
     """The same bed in a closed 2D VANS channel (Q2/Q1 quadrilaterals, periodic in x, fluid at rest);
     the DEM box's z extent is the channel's spanwise depth."""
-    from fesed.coupled_scene import channel_simulation
+    from fesed.coupling.build import channel_simulation
     from fesed.fluid import ChannelConfig, FluidConfig
 
     nx, ny, nz = layers

@@ -16,7 +16,7 @@ linearisation (newton, implicit) x grading = top / bed layer height ratio (1, 10
 1000; ``ChannelConfig`` allows up to 1000) x time step, given by the streamwise cell Courant number of the
 free stream, CFL_x = u_amp dt / dx (0.5, 1, 2, 5, 10; u_amp = max |u_inf|). Each run: min(one period,
 ``--steps``) steps, every step checked by
-``fesed.stability.StabilityMonitor`` (NaN/Inf, fluid speed above 10 u_amp, step-to-step oscillation) and
+``fesed.runs.stability.StabilityMonitor`` (NaN/Inf, fluid speed above 10 u_amp, step-to-step oscillation) and
 by the solver itself (``FluidSolveError``: KSP divergence, PETSc error or NaN after a sub-solve, naming the
 sub-solve, step and time; the momentum GMRES is capped at 1000 iterations instead of PETSc's 10000, so that
 a diverging solve costs seconds, not minutes: converging ones take 10-20). Reported per run: status
@@ -113,7 +113,7 @@ def channel(grading: float, cfl: float, nx: int, ny: int, petsc_options=None, na
 
 def run_case(grading: float, cfl: float, nx: int, ny: int, max_steps: int, **kw) -> dict:
     from fesed.fluid.linear import FluidSolveError
-    from fesed.stability import StabilityMonitor
+    from fesed.runs.stability import StabilityMonitor
 
     t_wall = time.perf_counter()
     ch, dt, u_amp = channel(grading, cfl, nx, ny, **kw)

@@ -3,7 +3,7 @@
 prediction, and Richardson & Zaki (issue 4).
 
 Each point is the periodic-box suspension of tests/coupled/test_coupled_validation.py
-(``fesed.coupled_scene.periodic_suspension``: 4 x 8 x 4 = 128 sand grains, d = 0.27 mm, rho_s = 2650 kg/m^3,
+(``fesed.coupling.build.periodic_suspension``: 4 x 8 x 4 = 128 sand grains, d = 0.27 mm, rho_s = 2650 kg/m^3,
 water, no walls, zero net volume flux, Syamlal-O'Brien drag, averaging bandwidth 6 d) at one eps_s, run for
 ``--t-end`` (0.06 s, about 10 single-grain response times); the statistic is the median over the steps
 from t_end / 3 on (the start transient is over in ~5 ms), with the 10-90 % quantiles as error bars. Steps
@@ -45,7 +45,7 @@ from figure_outputs import output_paths  # noqa: E402
 import numpy as np
 
 from fesed.closures import drag_law, settling_velocity
-from fesed.coupled_scene import periodic_suspension
+from fesed.coupling.build import periodic_suspension
 
 D, RHO_S, RHO_F, MU = 0.27e-3, 2650.0, 1000.0, 1.0e-3
 LAW = "syamlal-obrien"

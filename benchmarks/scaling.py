@@ -372,7 +372,7 @@ def main():
         path = Path(args.json)
         out = json.loads(path.read_text())
         out["model"] = model_from(out["results"])
-        from fesed.summary import jsonable
+        from fesed.output.summary import jsonable
 
         path.write_text(json.dumps(jsonable(out), indent=2) + "\n")
         report(out, path)
@@ -418,7 +418,7 @@ def main():
     }
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
-    from fesed.summary import jsonable
+    from fesed.output.summary import jsonable
 
     path.write_text(json.dumps(jsonable(out), indent=2) + "\n")
     report(out, path)

@@ -67,10 +67,10 @@ TIMED = "import time; t0 = time.perf_counter()\n{body}\nprint(time.perf_counter(
 def dolfinx_import(repeat: int) -> dict:
     fluid = subprocess_seconds(TIMED.format(body="import dolfinx, ufl, petsc4py, dolfinx_mpc\n"
                                                  "from petsc4py import PETSc"), repeat)
-    dem = subprocess_seconds(TIMED.format(body="import fesed.dem, fesed.dem_scene"), repeat)
+    dem = subprocess_seconds(TIMED.format(body="import fesed.dem, fesed.runs.dem_only"), repeat)
     return {"skip": "DEM-only scene never imports DOLFINx", "with_skip_s": dem, "without_skip_s": dem + fluid,
             "saved_s": fluid, "what": "fresh-process import of dolfinx, ufl, petsc4py, dolfinx_mpc (saved) "
-            "on top of fesed.dem + fesed.dem_scene (paid)"}
+            "on top of fesed.dem + fesed.runs.dem_only (paid)"}
 
 
 KERNELS = """
@@ -139,7 +139,7 @@ def tangential(repeat: int, quick: bool) -> dict:
 
 def lift_gradient(repeat: int, quick: bool) -> dict:
     from fesed.column import ColumnConfig, ColumnSolver
-    from fesed.coupling import ChannelFluid, ColumnFluid
+    from fesed.coupling.loop import ChannelFluid, ColumnFluid
     from fesed.fluid import ChannelConfig, FluidConfig
     from fesed.fluid.channel import VANSChannel
 
@@ -170,7 +170,7 @@ def structured_locate(repeat: int, quick: bool) -> dict:
     from fesed.column.mesh import graded_interval
     from fesed.fluid import ChannelConfig
     from fesed.fluid.mesh import build_channel
-    from fesed.locate import StructuredLocator, TreeLocator, locator_for_domain
+    from fesed.coupling.locate import StructuredLocator, TreeLocator, locator_for_domain
 
     rng = np.random.default_rng(0)
     n = 20_000 if quick else 100_000

@@ -69,8 +69,8 @@ D, RHO_S, RHO_F, MU, G, Q = 0.27e-3, 2650.0, 1000.0, 1.0e-3, 9.81, 0.006
 
 
 def build(scene_name: str, sets: list[str], particles: dict | None = None):
-    from fesed.coupled_run import build_simulation
-    from fesed.scene import load_scene
+    from fesed.runs.coupled import build_simulation
+    from fesed.scene.tables import load_scene
 
     scene = load_scene(scene_name, ["run.progress=false", "output.particles=false", *sets])
     with warnings.catch_warnings():
@@ -98,14 +98,14 @@ SWEEP = {
                        "previous": ["fluid.column.dt=0.000625", "fluid.column.n_cells=150"], "repeats": 1,
                        "degree": False, "twins": True},
 }
-HALF_STEP_K = 20  # above t_c/20 the guard needs dem.predict_velocity = false (fesed.scene_checks)
+HALF_STEP_K = 20  # above t_c/20 the guard needs dem.predict_velocity = false (fesed.scene.checks)
 SHEET_T_END, SHEET_T_END_QUICK = 0.5, 0.25  # s: t/T = 0.1 (0.05), the wave accelerating onshore
 
 
 def knob_sets(scene_name: str, quick: bool) -> list[tuple[str, object, list[str]]]:
     """(knob, value, overrides) of the sweep; the first row is the default."""
-    from fesed.scene import load_scene
-    from fesed.scene_checks import derive
+    from fesed.scene.tables import load_scene
+    from fesed.scene.checks import derive
 
     scene = load_scene(scene_name)
     dt_dem, dt_f = scene.dem.dt, scene.fluid.column.dt
@@ -238,8 +238,8 @@ def sheet_bed():
     """The settled bed of sheetflow-mini as shipped (its cache, meshes/beds/): every run of the sweep
     starts from these grains, so a knob changes the coupled run only, not the bed."""
     if "bed" not in _SHEET_BED:
-        from fesed.scene import load_scene
-        from fesed.sheetflow_bed import scene_bed
+        from fesed.scene.tables import load_scene
+        from fesed.sheetflow.bed import scene_bed
 
         _SHEET_BED["bed"] = scene_bed(load_scene("sheetflow-mini"))
     return _SHEET_BED["bed"]
@@ -249,7 +249,7 @@ def run_sheet(sets: list[str], t_end: float = SHEET_T_END) -> dict:
     """sheetflow-mini from its settled bed to ``t_end``: the grains' transport rate q = sum_p V_p u_p,x / A
     (the mobile grains) and the mean x velocity of the mobile grains above y_bed - d, both averaged over
     the last fifth of the run, and the column velocity u(y) at t_end on 301 heights."""
-    from fesed.sheetflow_output import column_profiles
+    from fesed.sheetflow.output import column_profiles
 
     bed = sheet_bed()
     scene, sim = build("sheetflow-mini", [f"run.t_end={t_end!r}", *sets], particles=bed.particles())
@@ -346,7 +346,7 @@ def fronts(rows: list[dict], outputs: list[str], noise: dict | None = None) -> d
 def twin_sets(case: str) -> list[list[str]]:
     """The default's twins: the DEM step 1 % smaller and larger (the fluid step kept, an integer number of
     sub-steps; within the dt guard: the larger twin of a default at t_c/20.4 is t_c/20.1)."""
-    from fesed.scene import load_scene
+    from fesed.scene.tables import load_scene
 
     scene = load_scene(case)
     dt_f = scene.fluid.column.dt
@@ -414,8 +414,8 @@ def plot(result: dict, path: Path) -> None:
 
 def finest_sets(case: str) -> tuple[list[str], str]:
     """Overrides of the finest run of a case (every resolution knob at its finest at once) and its label."""
-    from fesed.scene import load_scene
-    from fesed.scene_checks import derive
+    from fesed.scene.tables import load_scene
+    from fesed.scene.checks import derive
 
     tc = derive(load_scene(case)).contact_time
     dt_f, cells = {"fluidized-bed": (1e-4, 240), "sheetflow-mini": (3.125e-4, 600)}[case]
@@ -425,8 +425,8 @@ def finest_sets(case: str) -> tuple[list[str], str]:
 
 
 def describe_default(case: str) -> dict:
-    from fesed.scene import load_scene
-    from fesed.scene_checks import derive
+    from fesed.scene.tables import load_scene
+    from fesed.scene.checks import derive
 
     scene = load_scene(case)
     d = scene.particles.bed.diameter if scene.particles.bed is not None else D
@@ -468,8 +468,8 @@ def main(argv=None) -> dict:
                "fluidized-bed": (run_bed, ["pressure_drop", "bed_eps_f"]),
                "sheetflow-mini": (lambda sets: run_sheet(sets, sheet_t_end), [])}
     for case in args.cases.split(","):
-        from fesed.scene import load_scene
-        from fesed.scene_checks import derive
+        from fesed.scene.tables import load_scene
+        from fesed.scene.checks import derive
 
         runner, outputs = runners[case]
         repeats = 1 if args.quick else SWEEP[case]["repeats"]

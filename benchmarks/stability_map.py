@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""The stability map: every stress case of :mod:`fesed.stress_cases` over its parameter range, each run
-under the detectors of :mod:`fesed.stability` (NaN/Inf, overlap > 10 % d, speed above the scene-derived
+"""The stability map: every stress case of :mod:`fesed.runs.stress_cases` over its parameter range, each run
+under the detectors of :mod:`fesed.runs.stability` (NaN/Inf, overlap > 10 % d, speed above the scene-derived
 bound, KSP / SNES divergence, eps_s above the cap, and the opt-in energy gain of DEM-only cases).
 
 For each case and parameter: ``status`` "stable" (ran to the end, no fatal report), "caught" (stopped by
@@ -32,7 +32,7 @@ from figure_outputs import output_paths  # noqa: E402
 
 import numba
 
-from fesed import stress_cases as sc
+from fesed.runs import stress_cases as sc
 
 RESULTS = Path(__file__).resolve().parent / "results"
 

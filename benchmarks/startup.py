@@ -6,7 +6,7 @@ run.t_end=<one step> --out TMP --no-progress`` (the entry point of ``.venv/bin/f
 see below), and the figures are read off its clock:
 
 * ``first_step_s``: from the parent's launch of the subprocess to the end of the run's first step (the
-  ``advance()`` of fesed.run_control, which includes the t = 0 output); the headline;
+  ``advance()`` of fesed.runs.control, which includes the t = 0 output); the headline;
 * ``total_s``: to the process's exit (summary, plots and interpreter exit included);
 * the split of ``first_step_s``, exclusive seconds (a nested phase's time is not counted in its parent):
   ``interpreter`` (until the entry point's first line runs), ``import`` (Python imports), ``mpi_petsc``
@@ -109,7 +109,7 @@ def traced_import(name, globals=None, locals=None, fromlist=(), level=0):
         patch()
 builtins.__import__ = traced_import
 from fesed.cli import main
-import fesed.run_control as rc
+import fesed.runs.control as rc
 marks["cli_imported"] = time.time()
 orig_execute = rc._execute
 def _execute(run):

@@ -158,7 +158,7 @@ class DistributedDEM(DEM):
     Arguments as :class:`~fesed.dem.engine.DEM`, with the global particle arrays on every rank, plus comm
     (an mpi4py communicator of two or more ranks), balance_tol (relative load imbalance above which the
     cuts move at a rebuild) and cuts (the P - 1 interior slab bounds [m], fixed: no rebalancing; e.g. a
-    fluid mesh partitioned in the same slabs, fesed.coupled_run). Owned-particle views (x, v, ids, ...) are this rank's; ``n_global`` is the
+    fluid mesh partitioned in the same slabs, fesed.runs.coupled). Owned-particle views (x, v, ids, ...) are this rank's; ``n_global`` is the
     total count; ``cuts`` the slab bounds (P + 1,) [m].
     """
 

@@ -428,10 +428,10 @@ class DEM:
             self.nsteps += 1
 
     # ---------------------------------------------------------------- grains that left the box
-    # (fesed.outside: the policies of coupling.outside / dem.outside; between two run() calls, serial)
+    # (fesed.runs.outside: the policies of coupling.outside / dem.outside; between two run() calls, serial)
     def _serial_only(self, what: str) -> None:
         if getattr(self, "comm", None) is not None:
-            raise NotImplementedError(f"DEM.{what}: not with a distributed DEM (fesed.outside refuses it)")
+            raise NotImplementedError(f"DEM.{what}: not with a distributed DEM (fesed.runs.outside refuses it)")
 
     def reflect_particles(self, rows, lo, hi) -> None:
         """Mirror the owned grains ``rows`` back across each face of the box [lo, hi] [m] (3,) they are

@@ -31,7 +31,7 @@ __all__ = ["Scene", "SceneError", "__version__", "load_scene"]
 
 def __getattr__(name: str):
     if name in ("Scene", "SceneError", "load_scene"):
-        from fesed import scene
+        from fesed.scene import tables as scene
 
         return getattr(scene, name)
     raise AttributeError(f"module 'fesed' has no attribute {name!r}")

@@ -9,8 +9,8 @@
     fesed report RUN_DIR
 
 SCENE is a built-in scene name (see ``fesed scenes``) or a path to a .toml file. DEM-only scenes run in
-:mod:`fesed.dem_scene`, fluid-only scenes (a ``[fluid]`` table, no particles) in :mod:`fesed.fluid_scene`,
-coupled scenes (both) in :mod:`fesed.coupled_run`.
+:mod:`fesed.runs.dem_only`, fluid-only scenes (a ``[fluid]`` table, no particles) in :mod:`fesed.runs.fluid_only`,
+coupled scenes (both) in :mod:`fesed.runs.coupled`.
 Exit status: 0 success (also when grains left the domain and ``coupling.outside`` / ``dem.outside``
 reflected, froze or removed them: status "grains-reflected" / "grains-frozen" / "grains-removed", a
 warning line names them), 2 invalid scene, arguments or output folder, or a folder another run is using
@@ -18,7 +18,7 @@ warning line names them), 2 invalid scene, arguments or output folder, or a fold
 policy "error" (status "grains-outside"), 4 an output file could not be written mid-run (named; the last
 complete state checkpointed where possible), 130 interrupted (Ctrl-C, SIGTERM, SIGUSR1).
 
-One run per folder: a run holds the lock ``OUT/.fesed.lock`` (fesed.run_lock) from before it writes
+One run per folder: a run holds the lock ``OUT/.fesed.lock`` (fesed.runs.lock) from before it writes
 anything until its summary is written, restarts included.
 """
 
@@ -33,18 +33,18 @@ import tempfile
 from pathlib import Path
 
 from fesed import __version__
-from fesed.active_terms import active_terms, format_active_terms
-from fesed.checkpoint import (DEFAULT_KEEP, CheckpointError, check_restart, checkpoint_folders, find_restart,
+from fesed.scene.active_terms import active_terms, format_active_terms
+from fesed.runs.checkpoint import (DEFAULT_KEEP, CheckpointError, check_restart, checkpoint_folders, find_restart,
                               preserve_previous_outputs)
-from fesed.dem_scene import OutputDirError, run_dem_scene
-from fesed.scene import builtin_scenes, load_scene, read_raw, schema_fields
-from fesed.scene_checks import _fluid_dt, derive, derive_fluid, fluid_config
-from fesed.schema import (Interval, SceneError, choices_text, conditional_text, default_text, is_table_array,
+from fesed.runs.dem_only import OutputDirError, run_dem_scene
+from fesed.scene.tables import builtin_scenes, load_scene, read_raw, schema_fields
+from fesed.scene.checks import _fluid_dt, derive, derive_fluid, fluid_config
+from fesed.scene.schema import (Interval, SceneError, choices_text, conditional_text, default_text, is_table_array,
                           out_of_range, type_text)
 from fesed import parallel
-from fesed.run_control import RunIOError, abort_all
-from fesed.run_lock import FolderBusyError, FolderLock, folder_entries, lock_folder
-from fesed.summary import format_check, format_summary
+from fesed.runs.control import RunIOError, abort_all
+from fesed.runs.lock import FolderBusyError, FolderLock, folder_entries, lock_folder
+from fesed.output.summary import format_check, format_summary
 
 EXIT_OK, EXIT_INVALID, EXIT_BLOW_UP, EXIT_IO_ERROR, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 DEFAULT_SCENE = "sheetflow-mini"  # also the default of ./run
@@ -113,7 +113,7 @@ def _check_writable(path: Path) -> None:
 def claim_out_dir(
     scene_name: str, out: str | None, overwrite: bool = False, runs: Path = Path("runs")
 ) -> tuple[Path, FolderLock]:
-    """The output folder of a new run (as :func:`choose_out_dir`), created and locked (fesed.run_lock):
+    """The output folder of a new run (as :func:`choose_out_dir`), created and locked (fesed.runs.lock):
     (folder, lock). ``out`` given: FolderBusyError if another run holds it, OutputDirError if it is not
     empty (checked again under the lock); a folder made here is removed again on failure. Default name:
     ``runs/<scene_name>``, ``-2``, ``-3``, ... skipping folders that are not empty or that another run has
@@ -342,7 +342,7 @@ def _run_locked(scene, out_dir: Path, restart, every, keep, args: argparse.Names
 
 
 def _run_dem(scene, out_dir: Path, args: argparse.Namespace) -> int:
-    """Run a DEM-only scene (fesed.dem_scene); exit 3 on a blow-up."""
+    """Run a DEM-only scene (fesed.runs.dem_only); exit 3 on a blow-up."""
     derived = derive(scene)
     for warning in derived.warnings:
         print(f"fesed: warning: {warning}", file=sys.stderr)
@@ -358,8 +358,8 @@ def _run_dem(scene, out_dir: Path, args: argparse.Namespace) -> int:
 
 
 def _check_outside_policy(scene) -> None:
-    """SceneError if the scene's outside policy (fesed.outside) cannot run on this many MPI ranks."""
-    from fesed.outside import mpi_problem
+    """SceneError if the scene's outside policy (fesed.runs.outside) cannot run on this many MPI ranks."""
+    from fesed.runs.outside import mpi_problem
 
     comm = parallel.world()
     ranks = 1 if comm is None else comm.Get_size()
@@ -377,7 +377,7 @@ def _exit_status(summary: dict, text: str) -> int:
     """Print a finished run's summary ``text``; exit 3 on a blow-up, a solver failure or grains outside
     under the policy "error" (its message on stderr), 130 when interrupted, else 0; a warning line when
     grains left the domain and were reflected, frozen or removed."""
-    from fesed.outside import STOPPED
+    from fesed.runs.outside import STOPPED
 
     print(text)
     failure = summary.get("blow_up") or summary.get("failure")
@@ -399,7 +399,7 @@ def _exit_status(summary: dict, text: str) -> int:
 
 def _run_fluid(scene, out_dir: Path, args: argparse.Namespace) -> int:
     """Run a fluid-only scene: print the active models, run, summarise; exit 3 on a solver failure."""
-    from fesed.fluid_scene import format_fluid_start, format_fluid_summary, run_fluid_scene
+    from fesed.runs.fluid_only import format_fluid_start, format_fluid_summary, run_fluid_scene
 
     derived = derive_fluid(scene)
     for warning in derived.warnings:
@@ -413,8 +413,8 @@ def _run_fluid(scene, out_dir: Path, args: argparse.Namespace) -> int:
 
 
 def _run_coupled(scene, out_dir: Path, args: argparse.Namespace) -> int:
-    """Run a coupled CFD-DEM scene (fesed.coupled_run); exit 3 on a blow-up or a solver failure."""
-    from fesed.coupled_run import format_coupled_summary, run_coupled_scene
+    """Run a coupled CFD-DEM scene (fesed.runs.coupled); exit 3 on a blow-up or a solver failure."""
+    from fesed.runs.coupled import format_coupled_summary, run_coupled_scene
 
     derived = derive(scene)
     for warning in derived.warnings:
@@ -460,7 +460,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     if scene.particles is not None:
         print(format_check(scene, derive(scene)))
     if scene.fluid is not None:
-        from fesed.fluid_scene import format_fluid_check
+        from fesed.runs.fluid_only import format_fluid_check
 
         print(format_fluid_check(scene, derive_fluid(scene)))
     if scene.kind == "coupled":
@@ -504,8 +504,8 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    """Write RUN_DIR/report.md, the sheet-flow validation report (fesed.report); exit 2 without outputs."""
-    from fesed.report import ReportError, write_report
+    """Write RUN_DIR/report.md, the sheet-flow validation report (fesed.sheetflow.report); exit 2 without outputs."""
+    from fesed.sheetflow.report import ReportError, write_report
 
     try:
         path = write_report(args.run_dir)

@@ -89,7 +89,7 @@ def on_root(comm, func, *args, **kwargs):
         result, error = comm.bcast((result, error), root=0)
     if error is not None:
         with contextlib.suppress(AttributeError):
-            error.on_every_rank = True  # (fesed.run_control: every rank handles it at the same point)
+            error.on_every_rank = True  # (fesed.runs.control: every rank handles it at the same point)
         raise error
     return result
 

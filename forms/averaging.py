@@ -25,7 +25,7 @@ exact measure (consistent mass) or the vertex rule (lumped mass: for P1 on simpl
 parallelogram cells the vertex rule gives the row sums :math:`\int\phi_i\,dx` of the consistent mass
 matrix on the diagonal).
 
-Pure UFL: builders take UFL objects and return UFL forms (no PETSc, no assembly). ``fesed.averaging``
+Pure UFL: builders take UFL objects and return UFL forms (no PETSc, no assembly). ``fesed.coupling.averaging``
 assembles the time-independent parts once and recombines them.
 """
 

@@ -38,7 +38,7 @@ def same_leaf(a, b) -> bool:
 def checkpoint_differences(dir_a: Path, dir_b: Path, skip=()) -> tuple[list[str], int]:
     """(keys of the final checkpoints' states in two run folders that differ or are in one only, number
     of arrays compared), leaving out keys containing NOT_COMPARED or ``skip``."""
-    from fesed.checkpoint import latest_checkpoint, read_checkpoint
+    from fesed.runs.checkpoint import latest_checkpoint, read_checkpoint
 
     a, b = (dict(flat(read_checkpoint(latest_checkpoint(d)).state)) for d in (dir_a, dir_b))
     skipped = NOT_COMPARED + tuple(skip)

@@ -69,7 +69,7 @@ class ColumnConfig:
     #: mixing length (``mixing_length = "bed-integral"``'s l, with kappa and eps_s_max): no eddies inside
     #: the packed bed (nu_t -> 0 there), k-omega unchanged in a log layer above it
     bed_length_limit: bool = False
-    #: coupled runs: the x velocity the grains see (fesed.coupling.ColumnFluid.at_particles): "point", u at
+    #: coupled runs: the x velocity the grains see (fesed.coupling.loop.ColumnFluid.at_particles): "point", u at
     #: the grain centre; "filtered", u smoothed by the coupling's averaging filter, the adjoint of its deposit
     #: and filter, so that the grains' drag sum K_p (u_p - v_p) equals the fluid's implicit drag loss
     #: A int beta (u - U_s) dy (to the P2 -> P1 interpolation); "point" differs from it by O(1) where u

@@ -2,7 +2,7 @@
 
 Nothing here imports DOLFINx, so the scene layer can build and check a configuration cheaply. Every field
 carries ``doc``, ``units`` ("1" = dimensionless) and ``range`` in its dataclass metadata (the same keys as
-``fesed.scene.param``). An invalid value raises ``ValueError`` naming the field, the value and the allowed
+``fesed.scene.tables.param``). An invalid value raises ``ValueError`` naming the field, the value and the allowed
 range.
 """
 

@@ -2,7 +2,7 @@
 
 XDMF stores fields at the mesh nodes, so each field is interpolated onto the first-order Lagrange space of
 the mesh (P1 / Q1) before it is written; one file ``fluid.xdmf`` (+ ``fluid.h5``) holds all time steps.
-A restarted run (fesed.checkpoint) appends to the file its checkpointed run wrote (``append=True``: the mesh
+A restarted run (fesed.runs.checkpoint) appends to the file its checkpointed run wrote (``append=True``: the mesh
 is already in it); :func:`written_times` reads the times a file holds, :func:`continued_fields` decides
 where a restart writes.
 """

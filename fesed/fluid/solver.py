@@ -273,7 +273,7 @@ class VANSSolver:
         return [int(cells.size), zlib.crc32(cells.tobytes()), zlib.crc32(nodes.tobytes())]
 
     def get_state(self) -> dict:
-        """Copies of everything the next step reads, for :meth:`set_state` (a checkpoint, fesed.checkpoint):
+        """Copies of everything the next step reads, for :meth:`set_state` (a checkpoint, fesed.runs.checkpoint):
         the local values (owned and ghost, ``x.array``) of the velocity and pressure levels, u_tilde and
         phi (the KSPs' nonzero initial guesses), eps_f and its levels, the coupling's fields, k_sgs and its
         levels, the coupled scheme's w; the time, step counters, BDF order and weights; timings.

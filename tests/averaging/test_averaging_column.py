@@ -13,10 +13,10 @@ import pytest
 import dolfinx.mesh as dmesh
 from dolfinx import fem
 
-from fesed.averaging import Averager, AveragingParams, constraint_for_domain, transfer
+from fesed.coupling.averaging import Averager, AveragingParams, constraint_for_domain, transfer
 from fesed.column.mesh import graded_interval
 from fesed.fluid.mesh import tag_box_boundaries
-from fesed.locate import make_locator
+from fesed.coupling.locate import make_locator
 
 H, LX, LZ = 0.05, 0.03, 0.02      # column height, horizontal extent [m]
 D = 1e-3                            # grain diameter [m]

@@ -1,4 +1,4 @@
-"""Deposit, conservation, momentum exchange and the cap of fesed.averaging; the preassembled filter against
+"""Deposit, conservation, momentum exchange and the cap of fesed.coupling.averaging; the preassembled filter against
 the plain UFL step form (forms/averaging.py) solved naively; random packings of known solid fraction."""
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ import ufl
 import dolfinx.mesh as dmesh
 from dolfinx import fem
 
-from fesed.averaging import Averager, AveragingParams, constraint_for_domain, transfer
+from fesed.coupling.averaging import Averager, AveragingParams, constraint_for_domain, transfer
 from fesed.fluid.mesh import tag_box_boundaries
 from fesed.forms.averaging import BACKWARD_EULER, BDF2, diffusion_step, vertex_measure
-from fesed.locate import make_locator
+from fesed.coupling.locate import make_locator
 
 SIZE = np.array([1.2, 0.6, 0.8])
 DIM = {"interval": 1, "triangle": 2, "quadrilateral": 2, "tetrahedron": 3, "hexahedron": 3}

@@ -23,9 +23,9 @@ import pytest
 import dolfinx.mesh as dmesh
 from dolfinx import fem
 
-from fesed.averaging import Averager, AveragingParams, constraint_for_domain
+from fesed.coupling.averaging import Averager, AveragingParams, constraint_for_domain
 from fesed.fluid.mesh import tag_box_boundaries
-from fesed.locate import make_locator
+from fesed.coupling.locate import make_locator
 
 R_UNIT = (3.0 / (4.0 * np.pi)) ** (1.0 / 3.0)  # radius of a sphere of unit volume
 

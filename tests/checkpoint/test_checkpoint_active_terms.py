@@ -1,4 +1,4 @@
-"""The active terms and models (fesed.active_terms): printed once at start-up and kept in summary.json
+"""The active terms and models (fesed.scene.active_terms): printed once at start-up and kept in summary.json
 ``active``, for a DEM-only, a fluid-only and a coupled scene; each entry is checked against the scene and
 against the objects the run actually builds from it (engine flags, coupling configuration)."""
 
@@ -9,9 +9,9 @@ import json
 import numpy as np
 import pytest
 
-from fesed.active_terms import active_terms, format_active_terms
+from fesed.scene.active_terms import active_terms, format_active_terms
 from fesed.cli import main
-from fesed.scene import load_scene
+from fesed.scene.tables import load_scene
 
 SMALL_BED = ["particles.lattice.counts=[6,4,4]", "run.t_end=0.001", "run.output_every=0.001"]
 
@@ -36,7 +36,7 @@ def test_dem_scene_lists_its_contact_terms(tmp_path, capsys):
                 "gravity": [0.0, -9.81, 0.0]}
     assert {k: active[k] for k in expected} == expected
 
-    from fesed.dem_scene import build_dem
+    from fesed.runs.dem_only import build_dem
 
     scene = load_scene("bed-settle", SMALL_BED)
     dem = build_dem(scene)
@@ -54,7 +54,7 @@ def test_dem_scene_without_friction_has_no_history_or_rotation(tmp_path, capsys)
     assert active["buoyancy"] is None and "no friction (no tangential history)" in printed
     assert "no gravity" in printed
 
-    from fesed.dem_scene import build_dem
+    from fesed.runs.dem_only import build_dem
 
     dem = build_dem(load_scene("two-sphere-collision", overrides))
     assert dem.tangential is False and dem._shear.shape == (0, 3)  # no history is kept
@@ -66,7 +66,7 @@ def test_mixed_densities_make_buoyancy_an_external_force():
     scene = load_scene("two-sphere-collision", [*mixed, "body.gravity=[0, -9.81, 0]"])
     assert active_terms(scene)["buoyancy"] == "external force"
 
-    from fesed.dem_scene import build_dem
+    from fesed.runs.dem_only import build_dem
 
     dem = build_dem(scene)
     assert np.any(dem.f_ext != 0)  # the engine holds it as f_ext, as the list says
@@ -109,7 +109,7 @@ def test_coupled_list_matches_the_simulation_it_builds():
                  "contact.wall_friction=0"]
     scene = load_scene("settling-grain", overrides)
     active = active_terms(scene)
-    from fesed.coupled_run import build_simulation
+    from fesed.runs.coupled import build_simulation
 
     sim = build_simulation(scene)
     fc = sim.config.forces

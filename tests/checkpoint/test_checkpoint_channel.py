@@ -1,4 +1,4 @@
-"""Checkpoint and restart of the VANS channel (fluid.mode = "channel"; fesed.checkpoint,
+"""Checkpoint and restart of the VANS channel (fluid.mode = "channel"; fesed.runs.checkpoint,
 VANSSolver.get_state).
 
 A serial channel run interrupted (Ctrl-C, or a shorter run.t_end extended by the restart) and restarted
@@ -21,11 +21,12 @@ import meshio
 import numpy as np
 import pytest
 
-from fesed import parallel, progress
-from fesed.checkpoint import check_restart, latest_checkpoint, read_checkpoint
+from fesed import parallel
+from fesed.runs import progress
+from fesed.runs.checkpoint import check_restart, latest_checkpoint, read_checkpoint
 from fesed.cli import checkpoint_interval, main
 from fesed.fluid.output import written_times
-from fesed.scene import load_scene
+from fesed.scene.tables import load_scene
 from state_tree import checkpoint_differences
 from coupled_channel_scene import channel_scene
 
@@ -172,7 +173,7 @@ def test_solver_state_lists_every_field_the_solver_holds():
 
     from fesed.fluid import FluidConfig, SGSConfig, VANSSolver
     from fesed.fluid.mesh import build_channel
-    from fesed.scene_checks import fluid_config
+    from fesed.scene.checks import fluid_config
 
     cfg = fluid_config(load_scene("stokes-layer", ["fluid.channel.ny=8", 'fluid.channel.sgs.model="keqn"'])
                        .fluid)

@@ -1,4 +1,4 @@
-"""Checkpoints you can trust (fesed.checkpoint): the newest N kept (``--checkpoint-keep``), each with a
+"""Checkpoints you can trust (fesed.runs.checkpoint): the newest N kept (``--checkpoint-keep``), each with a
 manifest of sha256 checksums; a restart verifies them and falls back to the newest intact checkpoint.
 
 The fault tests damage the newest checkpoint of a run the way disks and careless users do (truncated,
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fesed.checkpoint import (CHECKPOINT_DIR, MANIFEST, CheckpointError, complete_checkpoints, find_restart,
+from fesed.runs.checkpoint import (CHECKPOINT_DIR, MANIFEST, CheckpointError, complete_checkpoints, find_restart,
                               read_checkpoint, write_checkpoint)
 from fesed.cli import main
 from state_tree import checkpoint_differences

@@ -1,4 +1,4 @@
-"""Checkpoint and restart (fesed.checkpoint, ``fesed run --checkpoint-every T`` / ``--restart DIR``).
+"""Checkpoint and restart (fesed.runs.checkpoint, ``fesed run --checkpoint-every T`` / ``--restart DIR``).
 
 The central property: a serial run interrupted and restarted ends bit for bit where the uninterrupted run
 ends. Each case runs the scene uninterrupted and interrupted (Ctrl-C, delivered as a real SIGINT at a
@@ -19,8 +19,8 @@ import meshio
 import numpy as np
 import pytest
 
-from fesed import progress
-from fesed.checkpoint import (CHECKPOINT_DIR, complete_checkpoints, latest_checkpoint, read_checkpoint,
+from fesed.runs import progress
+from fesed.runs.checkpoint import (CHECKPOINT_DIR, complete_checkpoints, latest_checkpoint, read_checkpoint,
                               write_checkpoint)
 from fesed.cli import main
 from state_tree import checkpoint_differences, flat
@@ -103,8 +103,8 @@ def test_dem_bed_interrupted_by_ctrl_c_and_restarted_is_bit_identical(tmp_path, 
 def test_restart_that_rebuilds_the_list_early_is_not_bit_identical():
     """The comparison above can fail: forcing one extra neighbour-list rebuild at the restart (what a
     naive restart from positions does) changes the summation order, and the trajectories differ."""
-    from fesed.dem_scene import build_dem
-    from fesed.scene import load_scene
+    from fesed.runs.dem_only import build_dem
+    from fesed.scene.tables import load_scene
 
     scene = load_scene("bed-settle", ["particles.lattice.counts=[10,8,5]"])
     ref = build_dem(scene)
@@ -260,8 +260,8 @@ def test_a_crash_while_writing_keeps_the_previous_checkpoint(tmp_path, monkeypat
 def test_engine_state_lists_every_array_the_engine_holds():
     """A new array in the DEM (or the column solver) must be either saved or rebuilt from the scene:
     this fails when one is added to neither list."""
-    from fesed.dem_scene import build_dem
-    from fesed.scene import load_scene
+    from fesed.runs.dem_only import build_dem
+    from fesed.scene.tables import load_scene
 
     dem = build_dem(load_scene("bed-settle", ["particles.lattice.counts=[4,4,4]", "run.t_end=1e-4"]))
     dem.f_ext  # noqa: B018 - allocate the external loads
@@ -273,8 +273,8 @@ def test_engine_state_lists_every_array_the_engine_holds():
     from dolfinx import fem
 
     from fesed.column import ColumnSolver
-    from fesed.scene import load_scene as ls
-    from fesed.scene_checks import fluid_config
+    from fesed.scene.tables import load_scene as ls
+    from fesed.scene.checks import fluid_config
 
     solver = ColumnSolver(fluid_config(ls("channel-les").fluid))
     functions = {k for k, v in vars(solver).items() if isinstance(v, fem.Function)}
@@ -318,8 +318,8 @@ def test_overwrite_folder_keeps_an_earlier_runs_checkpoint(tmp_path, capsys):
 
 
 def test_smaller_step_halves_the_step_that_failed():
-    from fesed.checkpoint import smaller_step
-    from fesed.scene import load_scene
+    from fesed.runs.checkpoint import smaller_step
+    from fesed.scene.tables import load_scene
 
     assert smaller_step(load_scene("bed-settle"), False) == ["dem.dt=1e-06"]
     sg = load_scene("settling-grain")  # 28 sub-steps: halving the fluid step keeps it a multiple

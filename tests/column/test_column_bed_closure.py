@@ -231,9 +231,9 @@ def test_filtered_grain_velocity_balances_the_implicit_drag(bed_cache, tmp_path,
     # the first 0.3 s of the quarter mini: the fluid's implicit drag loss A int beta (u - U_s) dy against
     # the grains' gain sum K_p (u_p - v_p); with u sampled at the grain centres the shear layer at the bed
     # top (u from ~0 to ~0.2 m/s over the filter width) makes them differ by a factor ~3
-    from fesed.coupled_run import build_simulation
-    from fesed.scene import Scene
-    from fesed.sheetflow_run import SheetFlowRun
+    from fesed.runs.coupled import build_simulation
+    from fesed.scene.tables import Scene
+    from fesed.sheetflow.run import SheetFlowRun
 
     scene = Scene.from_toml("sheetflow-mini", overrides=[
         SMALL_AREA, f'particles.bed.cache="{bed_cache}"', f'fluid.column.grain_velocity="{grain_velocity}"'])

@@ -9,8 +9,8 @@ import ufl
 from dolfinx import fem
 
 from fesed.closures import FluidForceConfig
-from fesed.coupled_scene import BedConfig, channel_simulation
-from fesed.coupling import CouplingConfig
+from fesed.coupling.build import BedConfig, channel_simulation
+from fesed.coupling.loop import CouplingConfig
 from fesed.dem import lattice_positions
 from fesed.fluid import ChannelConfig, FluidConfig
 

@@ -26,7 +26,7 @@ from dolfinx import fem
 from scipy.optimize import brentq
 
 from fesed.closures import settling_velocity
-from fesed.coupled_scene import fluidized_bed
+from fesed.coupling.build import fluidized_bed
 
 D, RHO_S, RHO_F, MU, Q = 0.27e-3, 2650.0, 1000.0, 1.0e-3, 0.006
 

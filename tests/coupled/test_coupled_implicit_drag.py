@@ -22,11 +22,11 @@ import pytest
 import ufl
 from dolfinx import fem
 
-from fesed.averaging import AveragingParams
+from fesed.coupling.averaging import AveragingParams
 from fesed.closures import FluidForceConfig
 from fesed.column import ColumnConfig, ColumnSolver, ColumnSolverError
-from fesed.coupled_scene import BedConfig
-from fesed.coupling import ColumnFluid, CoupledSimulation, CouplingConfig
+from fesed.coupling.build import BedConfig
+from fesed.coupling.loop import ColumnFluid, CoupledSimulation, CouplingConfig
 from fesed.dem import DEM, ContactParams, PlaneWall, lattice_positions
 
 D, H, W = 1.0e-3, 0.01, 5.0e-3
@@ -177,7 +177,7 @@ def test_vans_implicit_drag_gives_brinkman_flow(scheme):
 def test_channel_implicit_drag_smoke():
     # the 2D VANS channel of test_coupled_channel with implicit drag: runs, beta integrates to sum K, the
     # grains settle, and the implicit exchange balances to interpolation accuracy
-    from fesed.coupling import ChannelFluid
+    from fesed.coupling.loop import ChannelFluid
     from fesed.fluid import ChannelConfig, FluidConfig
     from fesed.fluid.mesh import build_channel
     from fesed.fluid.solver import VANSSolver

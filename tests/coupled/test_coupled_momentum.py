@@ -26,8 +26,8 @@ from dolfinx import fem
 
 from fesed.closures import FluidForceConfig
 from fesed.column import ColumnConfig, ColumnSolver
-from fesed.coupled_scene import BedConfig, column_simulation
-from fesed.coupling import ColumnFluid, CouplingConfig
+from fesed.coupling.build import BedConfig, column_simulation
+from fesed.coupling.loop import ColumnFluid, CouplingConfig
 from fesed.dem import lattice_positions
 
 D, H, W = 0.27e-3, 0.04, 4.0e-3

@@ -1,4 +1,4 @@
-"""Grains that leave the fluid (coupling.outside, fesed.outside): a fluidized bed of 12 grains blown out of
+"""Grains that leave the fluid (coupling.outside, fesed.runs.outside): a fluidized bed of 12 grains blown out of
 the top of a 6 mm column by q = 0.5 m/s (terminal velocity 35 mm/s), under each policy, through the CLI.
 
 On the code before the policy existed, every run here exits 0 with status "ok" and all 12 grains above the
@@ -10,7 +10,7 @@ import meshio
 import numpy as np
 import pytest
 
-from fesed.checkpoint import latest_checkpoint, read_checkpoint
+from fesed.runs.checkpoint import latest_checkpoint, read_checkpoint
 from fesed.cli import main
 
 H = 0.006  # column height [m]: the fluid is 0 <= y <= H

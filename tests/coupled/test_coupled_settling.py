@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from fesed.closures import settling_velocity
-from fesed.coupled_scene import settling_grain
+from fesed.coupling.build import settling_grain
 
 D, RHO_S, RHO_F, MU = 0.27e-3, 2650.0, 1000.0, 1.0e-3
 

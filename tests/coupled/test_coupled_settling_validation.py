@@ -27,7 +27,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from fesed.closures import drag_law
-from fesed.coupled_scene import settling_grain
+from fesed.coupling.build import settling_grain
 
 RHO_F, MU, NU, G = 1000.0, 1.0e-3, 1.0e-6, 9.81
 

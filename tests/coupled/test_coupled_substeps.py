@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from fesed.column import ColumnConfig, ColumnSolver
-from fesed.coupled_scene import settling_grain
-from fesed.coupling import ColumnFluid, CoupledSimulation, set_external_force
+from fesed.coupling.build import settling_grain
+from fesed.coupling.loop import ColumnFluid, CoupledSimulation, set_external_force
 from fesed.dem import DEM, ContactParams
 
 

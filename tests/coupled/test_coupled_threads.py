@@ -2,8 +2,8 @@
 (fluidized-bed) and the sheet-flow mini (sheetflow-mini on its quarter area).
 
 What is reproducible (README, Threads). The coupling kernels do not depend on the thread count: locate and
-evaluate (fesed.locate, fesed.interpolate) work on fixed blocks of 256 points, each point on its own (the
-only sum is an integer count); the deposit (fesed.deposit) is a serial loop in particle order; the drag and
+evaluate (fesed.coupling.locate, fesed.coupling.interpolate) work on fixed blocks of 256 points, each point on its own (the
+only sum is an integer count); the deposit (fesed.coupling.deposit) is a serial loop in particle order; the drag and
 force laws (fesed.closures) are per grain; the filter is PETSc's on the process's own mesh. So
 coupling.threads = 2 gives the one-thread run bit for bit; that is tested here, on every output. The DEM's
 pair forces are summed per thread chunk (dem/contact.py), so dem.threads = 2 changes the summation order:

@@ -36,11 +36,11 @@ from dolfinx import fem
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from fesed.averaging import AveragingParams
+from fesed.coupling.averaging import AveragingParams
 from fesed.closures import FluidForceConfig, drag_law, settling_velocity
 from fesed.column import ColumnConfig
-from fesed.coupled_scene import BedConfig, column_simulation, periodic_suspension, settling_grain
-from fesed.coupling import CouplingConfig
+from fesed.coupling.build import BedConfig, column_simulation, periodic_suspension, settling_grain
+from fesed.coupling.loop import CouplingConfig
 from fesed.dem import lattice_positions
 
 RHO_S, RHO_F, MU, G = 2650.0, 1000.0, 1.0e-3, 9.81
@@ -166,7 +166,7 @@ def test_a_grain_across_a_periodic_face_between_rebuilds_is_still_deposited():
     """The DEM wraps positions only at neighbour-list rebuilds; the 1DV column's locator is not periodic
     along y, so the coupling must wrap before locating or the grain drops out of eps_s for a while
     (benchmarks/hindered_settling.py saw the slip spike by up to 75 % when that happened)."""
-    from fesed.coupled_scene import periodic_suspension
+    from fesed.coupling.build import periodic_suspension
 
     sim = periodic_suspension(0.3, layers=(3, 4, 3))
     H = sim.dem.hi[1]

@@ -7,8 +7,8 @@ import pytest
 from fesed.closures import FluidForceConfig
 from fesed.closures.dispersion import TurbulentDispersion
 from fesed.column import ColumnConfig
-from fesed.coupled_scene import BedConfig, column_simulation
-from fesed.coupling import CouplingConfig
+from fesed.coupling.build import BedConfig, column_simulation
+from fesed.coupling.loop import CouplingConfig
 from fesed.dem import lattice_positions
 
 H, D = 0.02, 2.0e-4
@@ -72,7 +72,7 @@ def test_dispersion_restarts_bit_for_bit():
 
 
 def test_a_fluid_without_turbulence_is_refused():
-    from fesed.coupling import CoupledSimulation
+    from fesed.coupling.loop import CoupledSimulation
 
     class WithoutTurbulence:  # the column, less its turbulence_at_particles (as the LES channel)
         def __init__(self, fluid):

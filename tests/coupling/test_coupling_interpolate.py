@@ -1,4 +1,4 @@
-"""Evaluation at particle centres (fesed.interpolate): values equal Function.eval and gradients equal the
+"""Evaluation at particle centres (fesed.coupling.interpolate): values equal Function.eval and gradients equal the
 compiled UFL gradient (fem.Expression) to round-off, for P1/P2 on triangles/tetrahedra/intervals and
 Q1/Q2 on quadrilaterals/hexahedra, graded and non-affine meshes; basis and DOF order equal Basix's."""
 from __future__ import annotations
@@ -13,10 +13,10 @@ import ufl
 import dolfinx.mesh as dmesh
 from dolfinx import fem
 
-from fesed.interpolate import (FieldEvaluator, evaluate, gradient_to_particle_frame, vector_to_particle_frame,
+from fesed.coupling.interpolate import (FieldEvaluator, evaluate, gradient_to_particle_frame, vector_to_particle_frame,
                                vorticity)
-from fesed.locate import Location, StructuredLocator, TreeLocator, make_locator
-from fesed.mesh_data import MeshData, SpaceData
+from fesed.coupling.locate import Location, StructuredLocator, TreeLocator, make_locator
+from fesed.coupling.mesh_data import MeshData, SpaceData
 from test_coupling_locate import LO, SIZE, graded_mesh, random_points
 
 RTOL = 1e-12
@@ -242,8 +242,8 @@ def test_coupling_location_checks():
 @pytest.mark.parametrize("cell", ["hexahedron", "tetrahedron"])
 def test_coupling_parallel_and_serial_paths_agree(cell, monkeypatch):
     """Batches above PARALLEL_MIN take the threaded kernels; below, the serial ones: same cells, values."""
-    import fesed.interpolate as fi
-    import fesed.locate as fl
+    import fesed.coupling.interpolate as fi
+    import fesed.coupling.locate as fl
 
     msh, _ = graded_mesh(cell, n=(4, 5, 3))
     loc = StructuredLocator(msh, periodic="x")

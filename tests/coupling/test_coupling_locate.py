@@ -1,4 +1,4 @@
-"""Particle location (fesed.locate): the structured fast path equals DOLFINx's bounding-box-tree path on
+"""Particle location (fesed.coupling.locate): the structured fast path equals DOLFINx's bounding-box-tree path on
 graded box meshes (hexahedra, tetrahedra, quadrilaterals, triangles; 2D and 3D; 1DV interval), periodic
 wrapping, out-of-domain flagging, fallback for unstructured meshes."""
 from __future__ import annotations
@@ -10,9 +10,9 @@ import pytest
 
 import dolfinx.mesh as dmesh
 
-from fesed.locate import (NotStructuredError, StructuredLocator, TreeLocator, make_locator, periodic_mask,
+from fesed.coupling.locate import (NotStructuredError, StructuredLocator, TreeLocator, make_locator, periodic_mask,
                           pull_back)
-from fesed.mesh_data import MeshData
+from fesed.coupling.mesh_data import MeshData
 
 LO = np.array([-0.3, 0.1, 0.2])
 SIZE = np.array([1.2, 0.5, 0.7])
@@ -180,7 +180,7 @@ def test_coupling_unstructured_mesh_uses_tree():
     got = loc.locate(pts)
     assert got.n_outside == 0
     # Newton pull-back: the reference point maps back onto the particle
-    from fesed.locate import _q1_map
+    from fesed.coupling.locate import _q1_map
 
     for i in range(0, 2000, 97):
         c = got.cells[i]
@@ -210,7 +210,7 @@ def test_coupling_locator_for_domain():
     """The fluid's domain object (mesh, periodic pairs, layer_edges from y = 0): fast path, same cells."""
     from types import SimpleNamespace
 
-    from fesed.locate import locator_for_domain
+    from fesed.coupling.locate import locator_for_domain
 
     msh, edges = graded_mesh("hexahedron", n=(3, 5, 2))
     pairs = (SimpleNamespace(axis="x"), SimpleNamespace(axis="z"))

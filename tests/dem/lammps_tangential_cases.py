@@ -140,8 +140,8 @@ def build_fesed(c, via="scene"):
     from fesed.dem import DEM, ContactParams, PlaneWall
 
     if via == "scene":
-        from fesed.dem_scene import build_dem
-        from fesed.scene import scene_from_dict
+        from fesed.runs.dem_only import build_dem
+        from fesed.scene.tables import scene_from_dict
 
         return build_dem(scene_from_dict(fesed_scene_dict(c)))
     gs = c["grains"]

@@ -18,7 +18,7 @@ def wait():
 
 
 if hold == "prepare":
-    from fesed import dem_scene
+    from fesed.runs import dem_only as dem_scene
 
     real_prepare = dem_scene.prepare_out_dir
 
@@ -28,7 +28,7 @@ if hold == "prepare":
 
     dem_scene.prepare_out_dir = prepare
 else:
-    from fesed import progress
+    from fesed.runs import progress
 
     real_update, calls = progress.Progress.update, []
 

@@ -20,10 +20,11 @@ import meshio
 import numpy as np
 import pytest
 
-from fesed import checkpoint, progress
-from fesed.checkpoint import latest_checkpoint, read_checkpoint
+from fesed.runs import checkpoint
+from fesed.runs import progress
+from fesed.runs.checkpoint import latest_checkpoint, read_checkpoint
 from fesed.cli import main
-from fesed.run_lock import LOCK_NAME
+from fesed.runs.lock import LOCK_NAME
 from state_tree import checkpoint_differences
 
 HELD = str(Path(__file__).with_name("held_run.py"))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fesed.cli import main
-from fesed.scene import Scene, load_scene
+from fesed.scene.tables import Scene, load_scene
 
 ONE_D, TWO_D = "stokes-layer-1dv", "stokes-layer"
 SHORT = ["run.t_end=1.25", "run.progress=false"]  # a quarter period: 50 steps, 11 outputs

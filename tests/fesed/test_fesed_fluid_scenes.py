@@ -9,10 +9,10 @@ import tomllib
 import pytest
 
 from fesed.cli import main
-from fesed.schema import toml_document
+from fesed.scene.schema import toml_document
 from fesed.column import ColumnConfig
 from fesed.fluid import ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig, SGSConfig, SteadyForcing
-from fesed.scene import (
+from fesed.scene.tables import (
     ChannelTable,
     ColumnTable,
     Forcing,

@@ -4,8 +4,8 @@ import sys
 
 CODE = """
 import sys
-from fesed.scene import load_scene
-from fesed.dem_scene import run_dem_scene
+from fesed.scene.tables import load_scene
+from fesed.runs.dem_only import run_dem_scene
 import tempfile
 scene = load_scene("two-sphere-collision", ["run.t_end=2e-5", "output.particles=false"])
 run_dem_scene(scene, tempfile.mkdtemp(), progress=False)

@@ -1,4 +1,4 @@
-"""Grains that leave an open DEM box (dem.outside, fesed.outside): 48 grains falling out of a wall-less box
+"""Grains that leave an open DEM box (dem.outside, fesed.runs.outside): 48 grains falling out of a wall-less box
 (bed-settle without its wall: the y = 0 face is open) under each policy, with the real engine; and the
 engine's reflect / freeze / remove on a few grains.
 
@@ -10,10 +10,10 @@ import json
 import numpy as np
 import pytest
 
-from fesed.checkpoint import latest_checkpoint, read_checkpoint
+from fesed.runs.checkpoint import latest_checkpoint, read_checkpoint
 from fesed.cli import main
-from fesed.outside import OutsidePolicy, beyond, mpi_problem, open_box
-from fesed.scene import Domain, Wall
+from fesed.runs.outside import OutsidePolicy, beyond, mpi_problem, open_box
+from fesed.scene.tables import Domain, Wall
 
 N = 48
 OPEN_FLOOR = ["walls=[]", "particles.lattice.counts=[4,3,4]", "domain.hi=[0.001188,0.002,0.001188]",

@@ -2,7 +2,7 @@
 
 import io
 
-from fesed.progress import Progress, format_duration
+from fesed.runs.progress import Progress, format_duration
 
 
 class Tty(io.StringIO):

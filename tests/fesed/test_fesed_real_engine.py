@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from fesed_test_scenes import TINY_BED
 
-from fesed.dem_scene import build_dem, run_dem_scene
-from fesed.scene import derive, load_scene
+from fesed.runs.dem_only import build_dem, run_dem_scene
+from fesed.scene.tables import derive, load_scene
 
 engine = pytest.importorskip("fesed.dem")
 

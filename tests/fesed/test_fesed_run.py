@@ -10,8 +10,8 @@ import pytest
 from fesed_test_scenes import TINY_BED
 
 from fesed.cli import main
-from fesed.dem_scene import run_dem_scene
-from fesed.scene import Scene, SceneError, load_scene
+from fesed.runs.dem_only import run_dem_scene
+from fesed.scene.tables import Scene, SceneError, load_scene
 
 POINT_DATA = {
     "radius": (),

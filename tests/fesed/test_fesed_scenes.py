@@ -7,7 +7,7 @@ import tomllib
 import pytest
 
 from fesed.cli import main
-from fesed.scene import (
+from fesed.scene.tables import (
     Body,
     Contact,
     DemSettings,

@@ -1,5 +1,5 @@
 """dem.threads / coupling.threads = "auto" (the default): what it resolves to, how the scene reads and lists
-it, and that summary.json records the count a run used (fesed.scene_checks.resolve_threads)."""
+it, and that summary.json records the count a run used (fesed.scene.checks.resolve_threads)."""
 from __future__ import annotations
 
 import json
@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from fesed.scene import load_scene
-from fesed.scene_checks import available_threads, resolve_threads
-from fesed.schema import SceneError
+from fesed.scene.tables import load_scene
+from fesed.scene.checks import available_threads, resolve_threads
+from fesed.scene.schema import SceneError
 
 REPO = Path(__file__).resolve().parents[2]
 LAUNCHER = ("OMPI_COMM_WORLD_LOCAL_SIZE", "MPI_LOCALNRANKS", "MV2_COMM_WORLD_LOCAL_SIZE",

@@ -1,5 +1,5 @@
 """Coupled VANS channel cases of the MPI tests, run as a program (``mpirun -n P python channel_cases.py CASE
-OUT [tight]``): the scene's CoupledSimulation (fesed.coupled_run.build_simulation) with the serial DEM (1
+OUT [tight]``): the scene's CoupledSimulation (fesed.runs.coupled.build_simulation) with the serial DEM (1
 rank) or with the channel mesh and the DEM in the same x slabs (several). The grains are thrown along x at
 the start (-0.2 to 0.6 m/s by id) so that they cross the rank boundaries and the periodic x faces both ways,
 and give x momentum to the fluid through the drag. "tight": every fluid and averaging sub-solve at
@@ -19,17 +19,17 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 TIGHT = 1e-13  # ksp_rtol of every fluid and averaging sub-solve with the argument "tight"
-if "tight" in sys.argv[3:]:  # (before fesed.averaging reads the options database at import)
+if "tight" in sys.argv[3:]:  # (before fesed.coupling.averaging reads the options database at import)
     for key in ("momentum", "pressure", "correction", "pressure_update", "averaging"):
         PETSc.Options()[f"fesed_{key}_ksp_rtol"] = TIGHT
 
 import ufl  # noqa: E402
 from dolfinx import fem  # noqa: E402
 
-from fesed.coupled_run import build_simulation  # noqa: E402
+from fesed.runs.coupled import build_simulation  # noqa: E402
 from fesed.fluid.profiles import dof_height_mean  # noqa: E402
 from fesed.parallel import gather_particles  # noqa: E402
-from fesed.scene import load_scene  # noqa: E402
+from fesed.scene.tables import load_scene  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # tests/, when run as a program
 from coupled_channel_scene import CHANNEL_2D  # noqa: E402

@@ -15,9 +15,9 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from fesed.coupled_run import build_simulation
+from fesed.runs.coupled import build_simulation
 from fesed.parallel import gather_particles
-from fesed.scene import load_scene
+from fesed.scene.tables import load_scene
 
 COMM = MPI.COMM_WORLD
 CASES = {

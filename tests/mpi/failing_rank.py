@@ -7,12 +7,12 @@ import sys
 
 from mpi4py import MPI
 
-import fesed.dem_scene
+import fesed.runs.dem_only
 from fesed.cli import main
 
 
 def fail_on_rank_1():
-    original, calls = fesed.dem_scene.find_blow_up, {"n": 0}
+    original, calls = fesed.runs.dem_only.find_blow_up, {"n": 0}
 
     def check(dem, max_speed):
         calls["n"] += 1
@@ -20,7 +20,7 @@ def fail_on_rank_1():
             raise RuntimeError("injected failure on rank 1")
         return original(dem, max_speed)
 
-    fesed.dem_scene.find_blow_up = check
+    fesed.runs.dem_only.find_blow_up = check
 
 
 if __name__ == "__main__":

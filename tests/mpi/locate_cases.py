@@ -16,7 +16,7 @@ import numpy as np
 from mpi4py import MPI
 
 from fesed import dolfinx_compat as compat
-from fesed.locate import NotStructuredError, make_locator
+from fesed.coupling.locate import NotStructuredError, make_locator
 
 COMM = MPI.COMM_WORLD
 LO, HI, N = np.zeros(3), np.array([4e-3, 2e-3, 3e-3]), (8, 4, 6)

@@ -1,6 +1,6 @@
 """The coupled VANS channel under `mpirun -n 2` against the serial run (tests/mpi/channel_cases.py): the
 channel mesh partitioned in the DEM's x slabs (whole cell columns, ghost columns across the rank boundary
-and the periodic x faces), the DEM with the same fixed cuts (fesed.coupling, module docstring).
+and the periodic x faces), the DEM with the same fixed cuts (fesed.coupling.loop, module docstring).
 
 54 grains in a 4 mm periodic channel, thrown along x at -0.2 to 0.6 m/s so that they cross the rank
 boundary (x = 2 mm) and the periodic face (x = 4 mm = 0) in both directions within 20 coupling steps of 100
@@ -177,7 +177,7 @@ def test_mpi_channel_cli_run_checkpoint_and_restart(mpirun, fesed_exe, tmp_path)
     cut = tmp_path / "cut"
     mpirun(2, [fesed_exe, "run", str(scene), "--out", str(cut), "--no-progress", "--checkpoint-every", "0.002",
                "--set", "run.t_end=0.002"], timeout=180.0)
-    from fesed.checkpoint import latest_checkpoint, read_checkpoint
+    from fesed.runs.checkpoint import latest_checkpoint, read_checkpoint
 
     assert read_checkpoint(latest_checkpoint(cut)).meta["mpi_ranks"] == 2
     before = sorted(p.name for p in cut.iterdir())

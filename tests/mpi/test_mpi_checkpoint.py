@@ -1,5 +1,5 @@
 """Checkpoints written by `mpirun -n 2 fesed run ... --checkpoint-every T` restart with 2 ranks and continue
-bit for bit (fesed.checkpoint, DistributedDEM.get_state / set_state).
+bit for bit (fesed.runs.checkpoint, DistributedDEM.get_state / set_state).
 
 A checkpoint of a 2-rank run holds each rank's DEM state (rows, ghosts, Verlet list, contact history,
 masses, cuts, the per-step exchange's rows, migration counters) and each rank's coupling state (fluid
@@ -23,7 +23,7 @@ import meshio
 import numpy as np
 import pytest
 
-from fesed.checkpoint import latest_checkpoint, read_checkpoint
+from fesed.runs.checkpoint import latest_checkpoint, read_checkpoint
 from state_tree import checkpoint_differences
 
 SMALL_BED = ["bed-settle", "--set", "particles.lattice.counts=[10,8,5]", "--set", "run.output_every=0.004",

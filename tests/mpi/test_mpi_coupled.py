@@ -1,6 +1,6 @@
 """The coupled 1DV column with the slab-decomposed DEM under `mpirun -n 2` against the serial run
 (tests/mpi/coupled_cases.py): every rank holds the whole column and its own grains, the deposits are
-summed over the ranks (fesed.coupling, module docstring).
+summed over the ranks (fesed.coupling.loop, module docstring).
 
 fluidized-bed (320 grains, 100 coupling steps of 100 DEM sub-steps, thrown along x at 0.2 m/s so that they
 cross the rank boundary and the periodic faces ~1,200 times and give their momentum to the column through
@@ -59,7 +59,7 @@ def test_mpi_settling_grain_is_the_serial_run(mpirun, python, tmp_path):
 
 def test_mpi_shared_filter_is_the_replicated_one(mpirun, python, tmp_path):
     """The averaging filter's columns shared out among the ranks (each filtered on one rank, broadcast;
-    fesed.averaging, Averager._column_owners) give what every rank filtering every column gave, bit for bit:
+    fesed.coupling.averaging, Averager._column_owners) give what every rank filtering every column gave, bit for bit:
     each rank's column mesh is its own, the solve the same. Grains, column and KSP iteration count."""
     sets = ("run.t_end=0.004",)  # 20 coupling steps: 60 filter calls, turns rotating
     a, ia = run_case(mpirun, python, tmp_path, "fluidized-bed", 2, "shared", *sets)

@@ -1,4 +1,4 @@
-"""An exception on one rank ends the whole MPI run at once with that rank's traceback (fesed.run_control:
+"""An exception on one rank ends the whole MPI run at once with that rank's traceback (fesed.runs.control:
 the other ranks wait in the step's collectives, so a summary, which gathers, cannot be written)."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""dem.outside / coupling.outside under `mpirun -n 2` (fesed.outside): "error" stops every rank with the
+"""dem.outside / coupling.outside under `mpirun -n 2` (fesed.runs.outside): "error" stops every rank with the
 serial run's report (the count allreduced, the grains gathered); the other policies are refused before any
 work. On the code before the policy existed both runs end "ok" with exit status 0."""
 from __future__ import annotations

@@ -1,10 +1,10 @@
-"""The force network file (fesed.force_network) read back with meshio on a DEM-settled bed."""
+"""The force network file (fesed.sheetflow.force_network) read back with meshio on a DEM-settled bed."""
 from __future__ import annotations
 
 import meshio
 import numpy as np
 
-from fesed.force_network import write_force_network
+from fesed.sheetflow.force_network import write_force_network
 
 
 def test_force_network_round_trip(tmp_path, settled_bed):

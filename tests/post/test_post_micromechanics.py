@@ -1,4 +1,4 @@
-"""fesed.micromechanics against independent computations: brute-force pair searches on a DEM-settled bed,
+"""fesed.sheetflow.micromechanics against independent computations: brute-force pair searches on a DEM-settled bed,
 explicit loops, a 3D kernel sum over a horizontal grid and known distributions."""
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from post_beds import settle_bed
 
-from fesed.micromechanics import (cn_vs_voronoi, coordination_number, gaussian_kernel, gaussian_profile,
+from fesed.sheetflow.micromechanics import (cn_vs_voronoi, coordination_number, gaussian_kernel, gaussian_profile,
                                   log_probability_density, normal_force_ratio, probability_density,
                                   resultant_contact_force, total_normal_force)
 

@@ -1,4 +1,4 @@
-"""Voronoi cell volumes (fesed.voronoi) against voro++, a per-cell half-space intersection and lattices.
+"""Voronoi cell volumes (fesed.sheetflow.voronoi) against voro++, a per-cell half-space intersection and lattices.
 
 The voro++ command-line tool prints volumes with %g (6 significant digits), so against it the check is
 that our volume prints to the same 6 digits (or sits within 1e-9 of a rounding midpoint), i.e. a relative
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
-from fesed.voronoi import voronoi_cell_volumes, voronoi_volume_fraction
+from fesed.sheetflow.voronoi import voronoi_cell_volumes, voronoi_volume_fraction
 
 D = 2.7e-4  # grain diameter of the settled bed (conftest) [m]
 VORO = shutil.which("voro++")
@@ -192,7 +192,7 @@ def test_centres_outside_the_walls_are_rejected():
 def test_small_first_margin_grows_until_cells_are_exact(settled_bed, monkeypatch):
     """Started with images only 0.05 d deep, the check grows the margins until every cell is exact;
     without the check the same start gives wrong cells (so the check is what makes them right)."""
-    import fesed.voronoi as vor
+    import fesed.sheetflow.voronoi as vor
 
     b = settled_bed
     args = (b["x"], b["lo"], b["hi"], b["periodic"])

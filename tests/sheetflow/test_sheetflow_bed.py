@@ -1,4 +1,4 @@
-"""Sheet-flow bed building (fesed.sheetflow_bed): the frozen close-packed layers against the geometry of
+"""Sheet-flow bed building (fesed.sheetflow.bed): the frozen close-packed layers against the geometry of
 hexagonal packing (brute-force neighbour distances), the settled bed's count, depth and solid fraction,
 bit-reproducibility from the seed, and the .npz cache."""
 
@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-import fesed.sheetflow_bed as sb
+import fesed.sheetflow.bed as sb
 
 D = 4.6e-4
 

@@ -21,11 +21,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from fesed.averaging import AveragingParams
+from fesed.coupling.averaging import AveragingParams
 from fesed.column import ColumnConfig, ColumnSolver
-from fesed.coupling import ColumnFluid
+from fesed.coupling.loop import ColumnFluid
 from fesed.dem import DEM, ContactParams, PlaneWall, lattice_positions
-from fesed.sheetflow_output import SheetFlowRecorder
+from fesed.sheetflow.output import SheetFlowRecorder
 
 T, H, D = 0.4, 0.02, 1.0e-3
 W = 6 * D                     # DEM box width (x and z) [m]
@@ -115,7 +115,7 @@ def test_fluid_and_particle_transport_agree_for_grains_moving_with_the_fluid(tmp
     assert s["q_particle_m2_s"] == pytest.approx(s["q_fluid_m2_s"], rel=0.05)       # measured -3.7%
     assert s["q_grains_m2_s"] == pytest.approx(s["q_particle_m2_s"], rel=0.02)      # measured -0.8%
     vol = math.pi / 6 * D**3
-    from fesed.sheetflow_output import column_profiles, integrate_product
+    from fesed.sheetflow.output import column_profiles, integrate_product
 
     prof = column_profiles(SimpleNamespace(fluid=fluid, fields=fields))
     whole = integrate_product(prof.y, prof.flux_x, H)
@@ -188,7 +188,7 @@ def test_a_recorder_without_samples_finishes_and_reports_not_available(tmp_path)
     out = rec.finish()                       # e.g. a run stopped before its first step
     assert out["transport"]["net_rate"] is None and out["transport"]["t"] == []
     assert out["plots"] == ["fig2_free_stream.png"]
-    from fesed.report import write_report
+    from fesed.sheetflow.report import write_report
 
     text = write_report(tmp_path).read_text()
     assert "n/a: no whole period after the 1 spin-up period(s) simulated" in text

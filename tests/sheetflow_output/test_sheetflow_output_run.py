@@ -31,13 +31,13 @@ import meshio
 import numpy as np
 import pytest
 
-from fesed.averaging import AveragingParams
+from fesed.coupling.averaging import AveragingParams
 from fesed.cli import main
 from fesed.closures import FluidForceConfig
 from fesed.column import ColumnConfig, ColumnSolver
-from fesed.coupling import ColumnFluid, CoupledSimulation, CouplingConfig
+from fesed.coupling.loop import ColumnFluid, CoupledSimulation, CouplingConfig
 from fesed.dem import DEM, ContactParams, PlaneWall, lattice_positions
-from fesed.sheetflow_output import SheetFlowRecorder
+from fesed.sheetflow.output import SheetFlowRecorder
 
 D, N, H, T = 1.0e-3, 8, 0.02, 0.2
 L = N * D

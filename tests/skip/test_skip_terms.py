@@ -11,8 +11,8 @@ import pytest
 FLUID_ONLY = """
 import sys, tempfile
 from numba.core.registry import CPUDispatcher
-from fesed.scene import load_scene
-from fesed.fluid_scene import run_fluid_scene
+from fesed.scene.tables import load_scene
+from fesed.runs.fluid_only import run_fluid_scene
 run_fluid_scene(load_scene("stokes-layer-1dv", ["run.progress=false"]), tempfile.mkdtemp(), progress=False)
 mods = [m for n, m in list(sys.modules.items()) if n.startswith("fesed.dem.")]
 kernels = {f"{m.__name__}.{k}": len(v.signatures) for m in mods for k, v in vars(m).items()
@@ -62,8 +62,8 @@ def test_zero_friction_skips_the_tangential_history_bit_equal():
 @pytest.mark.filterwarnings("ignore::UserWarning")
 @pytest.mark.parametrize("lift", [False, True])
 def test_no_lift_skips_the_velocity_gradient_at_the_particles(lift, monkeypatch):
-    from fesed.coupled_scene import settling_grain
-    from fesed.interpolate import FieldEvaluator
+    from fesed.coupling.build import settling_grain
+    from fesed.coupling.interpolate import FieldEvaluator
 
     calls = {"values": 0, "gradients": 0}
     values, both = FieldEvaluator.values, FieldEvaluator.values_and_gradients
@@ -88,10 +88,10 @@ def test_no_lift_skips_the_velocity_gradient_at_the_particles(lift, monkeypatch)
 def test_structured_box_meshes_take_the_arithmetic_location_path():
     import warnings
 
-    from fesed.coupled_scene import settling_grain
+    from fesed.coupling.build import settling_grain
     from fesed.fluid import ChannelConfig
     from fesed.fluid.mesh import build_channel
-    from fesed.locate import StructuredLocator, TreeLocator, locator_for_domain, make_locator
+    from fesed.coupling.locate import StructuredLocator, TreeLocator, locator_for_domain, make_locator
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

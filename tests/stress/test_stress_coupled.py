@@ -1,4 +1,4 @@
-"""Coupled and fluid stress cases (fesed.stress_cases): light and heavy grains, a high particle Reynolds
+"""Coupled and fluid stress cases (fesed.runs.stress_cases): light and heavy grains, a high particle Reynolds
 number, a packed bed at eps_f 0.36 with explicit and semi-implicit drag, the 2D VANS channel up to a cell
 Courant number of 10, KSP divergence and eps_s above the cap. Each is stable or caught by a named check
 at a named step; a coupled scene whose solve diverges ends with status solver-failure and a summary
@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from fesed import stress_cases as sc
+from fesed.runs import stress_cases as sc
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -90,7 +90,7 @@ def test_coupled_scene_with_a_diverging_averaging_solve_stops_with_a_report(tmp_
     status solver-failure, exit 3, the report in summary.json, and no NaN anywhere in it."""
     from petsc4py import PETSc
 
-    import fesed.averaging as averaging
+    import fesed.coupling.averaging as averaging
     from fesed.cli import main
 
     opts = {"fesed_averaging_ksp_max_it": "1", "fesed_averaging_ksp_rtol": "1e-30"}

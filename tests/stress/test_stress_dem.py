@@ -1,4 +1,4 @@
-"""DEM stress cases (fesed.stress_cases): the time step toward t_c/5 and beyond, overlapping starts and
+"""DEM stress cases (fesed.runs.stress_cases): the time step toward t_c/5 and beyond, overlapping starts and
 grains shot at a bed. Each case is stable or caught by a named detector at a named step; no NaN reaches
 a row or a summary as a number."""
 import json
@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from fesed import stress_cases as sc
+from fesed.runs import stress_cases as sc
 
 
 def caught(row, check, quantity=None):

@@ -1,4 +1,4 @@
-"""The failure detectors of fesed.stability on hand-made states: each names the check, the quantity, its
+"""The failure detectors of fesed.runs.stability on hand-made states: each names the check, the quantity, its
 value and limit, the location and (once stamped) the step and time; reports are JSON without NaN."""
 import json
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from fesed import stability as st
+from fesed.runs import stability as st
 
 
 def strict_json(obj) -> str:
@@ -75,7 +75,7 @@ def test_dem_failure_order_non_finite_first():
 
 
 def test_solver_exceptions_become_reports():
-    from fesed.averaging import AveragingSolveError
+    from fesed.coupling.averaging import AveragingSolveError
     from fesed.column import ColumnSolverError
     from fesed.fluid.linear import FluidSolveError
 

@@ -1,10 +1,10 @@
 """Run a coupled CFD-DEM scene (``[particles]`` and ``[fluid]``, optional ``[coupling]``): the 1DV column.
 
-scene -> ``fesed.dem.DEM`` (:func:`fesed.dem_scene.build_dem`) + ``fesed.column.ColumnSolver`` (from
-``[fluid.column]``) -> :class:`fesed.coupling.CoupledSimulation` -> coupling steps in chunks (every output
+scene -> ``fesed.dem.DEM`` (:func:`fesed.runs.dem_only.build_dem`) + ``fesed.column.ColumnSolver`` (from
+``[fluid.column]``) -> :class:`fesed.coupling.loop.CoupledSimulation` -> coupling steps in chunks (every output
 time and every 1 % of the run: progress bar, blow-up check, bed samples) -> summary.json.
 
-Output folder, ``scene.toml``, progress and blow-up rules are those of :mod:`fesed.dem_scene`. Particle
+Output folder, ``scene.toml``, progress and blow-up rules are those of :mod:`fesed.runs.dem_only`. Particle
 snapshots (``particles.pvd``) carry, besides the DEM point data, the fluid force components of the last
 coupling step: ``drag``, ``lift``, ``pressure``, ``buoyancy``, ``added_mass`` (N, zero when off) and
 ``fluid_force`` (their sum). A VANS channel (``fluid.mode = "channel"``) writes its fields (u, p, eps_f,
@@ -17,26 +17,26 @@ and ``measurements``: ``settling`` for a single grain (its final velocity agains
 the run: mean eps_f of the bed core, between 1/4 and 3/4 of the bed height, and the pressure drop across
 the column against the buoyant weight per unit area). With ``output.plots`` (default), a single grain
 writes ``settling.png`` (its velocity against time, the drag law's terminal velocity and the ODE solution of
-the same law, :func:`fesed.plots.plot_settling`) and a bed ``bed.png`` (eps_s profiles at a few output times
-and the pressure-drop / buoyant-weight history, :func:`fesed.plots.plot_bed`); ``summary.json`` names it
+the same law, :func:`fesed.output.fluid_plots.plot_settling`) and a bed ``bed.png`` (eps_s profiles at a few output times
+and the pressure-drop / buoyant-weight history, :func:`fesed.output.fluid_plots.plot_bed`); ``summary.json`` names it
 in ``plot`` (null when none; a plotting failure is a warning, never a failed run).
 
-Sheet flow (a scene with ``[particles.bed]``, :mod:`fesed.sheetflow_run`): the settled bed is built or
+Sheet flow (a scene with ``[particles.bed]``, :mod:`fesed.sheetflow.run`): the settled bed is built or
 loaded from its cache before the simulation (timer ``bed``) and becomes the DEM's particles (frozen grains
 included); with the wave forcing and ``[sheetflow]`` the ``SheetFlowRecorder`` of
-:mod:`fesed.sheetflow_output` is called after every coupling step. ``summary.json`` then adds ``bed``,
+:mod:`fesed.sheetflow.output` is called after every coupling step. ``summary.json`` then adds ``bed``,
 ``grains`` (conservation and top-layer velocity checks), ``sheetflow_history`` (per chunk: top-layer mean x
 velocity, column top velocity and eq. 12) and the recorder's ``transport``, ``sheetflow`` and ``plots``;
 the fluidized-bed measurement and ``bed.png`` are left out. ``run.t_end`` is an absolute time (a column
 with ``t0`` > 0 runs from t0 to t_end).
 
 MPI (``mpirun -n P fesed run SCENE``): the DEM in slabs (``fesed.dem.decomposition``); the 1DV column on
-every rank (``fesed.coupling``), so everything computed from the fluid is the same on every rank; the VANS
+every rank (``fesed.coupling.loop``), so everything computed from the fluid is the same on every rank; the VANS
 channel's mesh partitioned in the same x slabs (cut at cell faces, the DEM's cuts fixed to the mesh's,
 :func:`build_simulation`), its profiles averaged over the ranks' owned dofs, its fields written to
 ``fluid.xdmf`` by every rank (DOLFINx's parallel XDMF); rank 0 creates the folder and writes scene.toml,
 snapshots (grains gathered and sorted by id: one series), plots, summary.json (with the ``mpi`` block of
-DEM-only runs) and checkpoints (fesed.checkpoint; the channel's restart on as many ranks). Per-grain records are global: grain 0's settling speed from the rank
+DEM-only runs) and checkpoints (fesed.runs.checkpoint; the channel's restart on as many ranks). Per-grain records are global: grain 0's settling speed from the rank
 that owns it (by id), the bed top a max, the counts ``n_global``, the buoyant weight, mean vertical and
 largest speed sums / maxima over the ranks (round-off apart from serial: the ranks' partial sums are
 added). Every rank runs the same loop and calls the same collectives; the progress bar is rank 0's.
@@ -51,20 +51,21 @@ from pathlib import Path
 
 import numpy as np
 
-from fesed import __version__, parallel, stability
-from fesed.active_terms import active_terms
-from fesed.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
+from fesed import __version__, parallel
+from fesed.runs import stability
+from fesed.scene.active_terms import active_terms
+from fesed.runs.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
                               start_checkpointing)
-from fesed.outside import STOPPED, GrainsOutside
-from fesed.dem_scene import (_timed, blow_up_report, build_dem, find_blow_up, mpi_summary, prepare_out_dir,
+from fesed.runs.outside import STOPPED, GrainsOutside
+from fesed.runs.dem_only import (_timed, blow_up_report, build_dem, find_blow_up, mpi_summary, prepare_out_dir,
                              write_snapshot)
-from fesed.progress import Progress
-from fesed.run_control import execute
-from fesed.scene import Scene
-from fesed.scene_checks import derive, fluid_config, resolve_threads
-from fesed.sheetflow_run import SheetFlowRun, is_sheetflow
-from fesed.summary import platform_info, threads_info, write_summary
-from fesed.vtk_output import ParticleSeries
+from fesed.runs.progress import Progress
+from fesed.runs.control import execute
+from fesed.scene.tables import Scene
+from fesed.scene.checks import derive, fluid_config, resolve_threads
+from fesed.sheetflow.run import SheetFlowRun, is_sheetflow
+from fesed.output.summary import platform_info, threads_info, write_summary
+from fesed.output.vtk import ParticleSeries
 
 SETTLING_PLOT, BED_PLOT = "settling.png", "bed.png"
 FORCE_OUTPUT = ("drag", "lift", "pressure", "buoyancy", "added_mass")
@@ -79,10 +80,10 @@ def fluid_force_point_data(n: int, forces: dict) -> dict:
 
 
 def coupling_config(scene: Scene):
-    """The ``fesed.coupling.CouplingConfig`` of a coupled scene."""
-    from fesed.averaging import AveragingParams
+    """The ``fesed.coupling.loop.CouplingConfig`` of a coupled scene."""
+    from fesed.coupling.averaging import AveragingParams
     from fesed.closures import FluidForceConfig
-    from fesed.coupling import CouplingConfig
+    from fesed.coupling.loop import CouplingConfig
 
     c = scene.coupling
     forces = FluidForceConfig(
@@ -104,12 +105,12 @@ def coupling_config(scene: Scene):
 
 def build_simulation(scene: Scene, particles: dict | None = None, comm=None):
     """The ``CoupledSimulation`` of a coupled scene: 1DV column (``ColumnFluid``) or VANS channel
-    (``ChannelFluid``, as :func:`fesed.coupled_scene.channel_simulation` builds it). ``particles``: the
-    initial particle arrays (as :func:`fesed.dem_scene.initial_particles`; None: the scene's). ``comm``: an
-    mpi4py communicator of several ranks for a slab-decomposed DEM (fesed.coupling): with the channel, its
+    (``ChannelFluid``, as :func:`fesed.coupling.build.channel_simulation` builds it). ``particles``: the
+    initial particle arrays (as :func:`fesed.runs.dem_only.initial_particles`; None: the scene's). ``comm``: an
+    mpi4py communicator of several ranks for a slab-decomposed DEM (fesed.coupling.loop): with the channel, its
     mesh is partitioned in x slabs of whole cell columns (ghost columns as wide as the DEM skin,
     ``fesed.fluid.mesh.x_slab_partition``) and the DEM gets the same cuts, fixed."""
-    from fesed.coupling import ChannelFluid, ColumnFluid, CoupledSimulation
+    from fesed.coupling.loop import ChannelFluid, ColumnFluid, CoupledSimulation
 
     cfg = fluid_config(scene.fluid)
     dom = scene.domain
@@ -168,9 +169,9 @@ def run_coupled_scene(scene: Scene, out_dir: str | Path, progress: bool = True, 
     ``status``: "ok", "blow-up" (NaN/Inf or a speed above dem.max_speed), "grains-outside" (grains left
     the fluid under ``coupling.outside = "error"``: the summary's ``outside`` names them), "grains-reflected",
     "grains-frozen", "grains-removed" (the run went on under that policy and grains were handled; its
-    ``outside`` block counts them, fesed.outside), "interrupted" or "error" (the solver raised; re-raised
+    ``outside`` block counts them, fesed.runs.outside), "interrupted" or "error" (the solver raised; re-raised
     once the summary is written). ``checkpoint_every`` [s], ``checkpoint_keep`` and ``restart``: as
-    :func:`fesed.dem_scene.run_dem_scene` (checkpoints at coupling steps).
+    :func:`fesed.runs.dem_only.run_dem_scene` (checkpoints at coupling steps).
     """
     return execute(CoupledRun(scene, Path(out_dir), progress=progress, checkpoint_every=checkpoint_every,
                               restart=restart, checkpoint_keep=checkpoint_keep))
@@ -189,7 +190,7 @@ class CoupledRun:
         self.status, self.blow_up, self.error, self.step = "ok", None, None, 0
         self.outside_stop = None  # the report of grains that left the fluid under coupling.outside = "error"
         self._output_pending = self._redo_output = False  # (an output step's files not yet written)
-        self.sheetflow = None  # fesed.sheetflow_run.SheetFlowRun of a scene with [particles.bed]
+        self.sheetflow = None  # fesed.sheetflow.run.SheetFlowRun of a scene with [particles.bed]
         # several MPI ranks (mpirun): the slab-decomposed DEM, the column on every rank, files from rank 0
         self.comm = parallel.world()
         with _timed(self.timers, "setup"):
@@ -216,7 +217,7 @@ class CoupledRun:
         self.history = {"t": [], "w": [], "dp": []}  # every chunk: grain 0's settling speed, pressure drop
         self.plot, self.plot_warnings = None, []
         self.fields = None  # the VANS channel's fluid.xdmf (u, p, eps_f, k_sgs) at the outputs
-        from fesed.coupling import ChannelFluid
+        from fesed.coupling.loop import ChannelFluid
 
         if scene.output.fields and isinstance(self.sim.fluid, ChannelFluid):
             from fesed.fluid.output import FieldSeries
@@ -235,7 +236,7 @@ class CoupledRun:
 
     # ---- checkpoints -----------------------------------------------------------------------------------
     def checkpoint_state(self) -> dict:
-        """The simulation's state (DEM, fluid, coupling) and the run's records (fesed.checkpoint); under MPI
+        """The simulation's state (DEM, fluid, coupling) and the run's records (fesed.runs.checkpoint); under MPI
         collective, complete on rank 0 (the per-rank DEM and grain states gathered there)."""
         return {"sim": self.sim.get_state(), "step": self.step, "chunk_start": self._chunk_start,
                 "timers": dict(self.timers),
@@ -294,7 +295,7 @@ class CoupledRun:
             except Exception as e:
                 if not stability.is_solver_error(e):
                     raise
-                # a KSP / SNES divergence or NaN in the column, channel or averaging solve (fesed.stability)
+                # a KSP / SNES divergence or NaN in the column, channel or averaging solve (fesed.runs.stability)
                 self.step = int(sim.steps) + 1  # the step that failed
                 self._record_blow_up(stability.solver_failure(e, self.step, sim.t).blow_up_dict())
                 self.status, self.step = "solver-failure", int(sim.steps)
@@ -336,7 +337,7 @@ class CoupledRun:
     def _output_step(self, first: bool = False) -> None:
         """The outputs of an output step (``first``: the run's first, with its history record): profiles
         first, in memory, then the files. The state is complete before the files: a checkpoint taken when
-        they fail (an I/O error, fesed.run_control) records them as pending, and the restart writes them."""
+        they fail (an I/O error, fesed.runs.control) records them as pending, and the restart writes them."""
         with _timed(self.timers, "output"):
             self._record_profiles()
         if first:
@@ -514,9 +515,9 @@ class CoupledRun:
                 "n_capped_steps": int(sim.n_capped_steps),
                 "capped_volume_m3": float(sim.capped_volume),
                 "n_outside": int(sim.n_outside),
-                "first_capped": sim.first_capped,  # fesed.stability report of the first eps_s above the cap
+                "first_capped": sim.first_capped,  # fesed.runs.stability report of the first eps_s above the cap
             },
-            # grains that left the fluid (fesed.outside): the error stop's report, or what the policy did
+            # grains that left the fluid (fesed.runs.outside): the error stop's report, or what the policy did
             "outside": self.outside_stop or sim.outside.summary(),
             "wall_time_s": time.perf_counter() - self._wall0,
             "timers_s": timers,
@@ -557,7 +558,7 @@ class CoupledRun:
         """(file name, warnings): settling.png (one grain) or bed.png (several; ``weight``: the buoyant
         weight per area [Pa], None: no bed plot); a plotting problem is a warning in the summary, never a
         failed run. Rank 0 only under MPI (of replicated records)."""
-        from fesed import plots
+        from fesed.output import fluid_plots as plots
 
         title = f"{self.scene.name}: coupled CFD-DEM, {self.sim.substeps} DEM sub-steps per fluid step"
         h = self.history
@@ -633,7 +634,7 @@ def format_coupled_summary(summary: dict) -> str:
             f"{b['pressure_drop_over_weight']:.4f})"
         )
     if summary.get("checkpoints"):
-        from fesed.summary import format_checkpoints
+        from fesed.output.summary import format_checkpoints
 
         lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
     lines.append(f"  output in {summary['out_dir']}")

@@ -9,7 +9,7 @@ contact point of a pair, or the height / point of a fluid dof) and, once the cal
 ``non-finite``     NaN or Inf in a particle's position, velocity or angular velocity
 ``overlap``        pair overlap above ``OVERLAP_LIMIT`` (10 %) of the smaller diameter of the pair
 ``wall-overlap``   particle-wall overlap above 10 % of the particle's diameter
-``speed``          a particle faster than the scene-derived bound (``fesed.scene_checks.max_speed``:
+``speed``          a particle faster than the scene-derived bound (``fesed.scene.checks.max_speed``:
                    ten times the speed the scene's energy allows, at most 0.1 r per step)
 ``fluid``          NaN or Inf in a fluid field, a fluid speed above a bound, or (checked every step) the
                    fluid velocity alternating in sign every step: a lagged explicit term at its limit
@@ -107,7 +107,7 @@ class Failure:
                 "detail": self.detail, "message": self.message}
 
     def blow_up_dict(self) -> dict:
-        """The report in the shape of ``fesed.dem_scene.find_blow_up`` (particle_id, position, velocity,
+        """The report in the shape of ``fesed.runs.dem_only.find_blow_up`` (particle_id, position, velocity,
         reason, n_bad_particles; particle_id -1 for a fluid failure) plus the fields of :meth:`to_dict`."""
         loc = self.location
         pid = loc.get("particle_id", loc.get("particle_ids", [-1])[0] if "particle_ids" in loc else -1)
@@ -307,7 +307,7 @@ def dem_failure(dem, max_speed: float, overlap_limit: float | None = OVERLAP_LIM
 
 
 def energy_bound_speed(v0_max: float, g: float, extent: float, d_min: float, dt: float) -> float:
-    """The scene-derived speed bound of ``fesed.scene_checks.max_speed`` for runs built without a scene:
+    """The scene-derived speed bound of ``fesed.scene.checks.max_speed`` for runs built without a scene:
     10 (v0_max + sqrt(2 g extent)), at most 0.1 (d_min / 2) / dt [m/s]."""
     v_energy = 10.0 * (v0_max + math.sqrt(2.0 * abs(g) * extent))
     v_step = 0.1 * 0.5 * d_min / dt
@@ -488,7 +488,7 @@ class StabilityMonitor:
         return None if bad is None else bad.at(step, time)
 
     def check_coupled(self, sim, step: int, time: float) -> Failure | None:
-        """DEM, fluid and eps_s checks of a ``fesed.coupling.CoupledSimulation``."""
+        """DEM, fluid and eps_s checks of a ``fesed.coupling.loop.CoupledSimulation``."""
         bad = self.check_dem(sim.dem, step, time) or self.check_fluid(sim.fluid, step, time)
         if bad is not None:
             return bad

@@ -17,7 +17,7 @@ import numpy as np
 
 from fesed.closures import FluidForceConfig
 from fesed.column import ColumnConfig, ColumnSolver
-from fesed.coupling import ChannelFluid, ColumnFluid, CoupledSimulation, CouplingConfig
+from fesed.coupling.loop import ChannelFluid, ColumnFluid, CoupledSimulation, CouplingConfig
 from fesed.dem import DEM, ContactParams, PlaneWall, lattice_positions
 
 G = (0.0, -9.81, 0.0)
@@ -107,7 +107,7 @@ def fluidized_bed(q: float, *, d: float = 0.27e-3, rho_s: float = 2650.0, layers
     """A liquid-fluidized bed: grains on a distributor (the plane y = 0, permeable to the fluid) in a
     column periodic in x and z, fluidized by the superficial upward velocity q [m/s]. The grains start
     on a jittered lattice ``layers`` (x, y, z) with ``spacing`` diameters between centres."""
-    from fesed.averaging import AveragingParams
+    from fesed.coupling.averaging import AveragingParams
 
     s = spacing * d
     nx, ny, nz = layers
@@ -131,7 +131,7 @@ def periodic_suspension(eps_s: float, *, d: float = 0.27e-3, rho_s: float = 2650
     in a laminar 1DV column of two cells per layer; averaging bandwidth 6 d unless given. The mean slip
     is then the hindered settling velocity of the drag law (tests/coupled/test_coupled_validation.py,
     benchmarks/hindered_settling.py)."""
-    from fesed.averaging import AveragingParams
+    from fesed.coupling.averaging import AveragingParams
 
     s = d * (np.pi / 6 / eps_s) ** (1.0 / 3.0)
     nx, ny, nz = layers

@@ -1,4 +1,4 @@
-"""The Numba kernels of the averaging (``fesed.averaging``): particle weights deposited onto the DOFs of a
+"""The Numba kernels of the averaging (``fesed.coupling.averaging``): particle weights deposited onto the DOFs of a
 P1/Q1 space, and the periodic constraint applied to DOF arrays.
 
 * :func:`deposit_basis`: b_i += w_p phi_i(x_p), the basis functions at the particle centre (renormalised
@@ -8,7 +8,7 @@ P1/Q1 space, and the periodic constraint applied to DOF arrays.
 * :func:`fold` (b <- P^T b: slave rows onto their masters) and :func:`expand` (u <- P u: slaves from their
   masters), with the constraint arrays of ``fesed.dolfinx_compat.constraint_arrays``.
 
-The basis is that of a ``fesed.mesh_data.SpaceData`` (tensor: products of 1D polynomials; simplices:
+The basis is that of a ``fesed.coupling.mesh_data.SpaceData`` (tensor: products of 1D polynomials; simplices:
 monomials). Serial loops (scattered adds), ~10 ns per particle and component; no DOLFINx here.
 """
 from __future__ import annotations
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from fesed.mesh_data import SpaceData, q1_gradients
+from fesed.coupling.mesh_data import SpaceData, q1_gradients
 
 NB = dict(cache=True, nogil=True)
 

@@ -18,7 +18,7 @@ import os
 import socket
 from pathlib import Path
 
-from fesed.dem_scene import OutputDirError
+from fesed.runs.dem_only import OutputDirError
 
 LOCK_NAME = ".fesed.lock"
 

@@ -300,7 +300,7 @@ class Bed:
         return int(self.x.shape[0])
 
     def particles(self) -> dict:
-        """The arrays of :func:`fesed.dem_scene.initial_particles` (settled grains from rest)."""
+        """The arrays of :func:`fesed.runs.dem_only.initial_particles` (settled grains from rest)."""
         n = self.n
         return {"x": self.x.copy(), "radius": self.radius.copy(), "density": self.density.copy(),
                 "v": np.zeros((n, 3)), "omega": np.zeros((n, 3)), "frozen": self.frozen.copy()}
@@ -441,7 +441,7 @@ def fluid_density(scene) -> float:
 
 
 def spec_from_scene(scene) -> BedSpec:
-    """The :class:`BedSpec` of a scene with ``[particles.bed]`` (validated by fesed.scene_checks)."""
+    """The :class:`BedSpec` of a scene with ``[particles.bed]`` (validated by fesed.scene.checks)."""
     b, dom, c = scene.particles.bed, scene.domain, scene.contact
     grid = hex_grid(dom.hi[0] - dom.lo[0], dom.hi[2] - dom.lo[2], b.diameter)
     return BedSpec(

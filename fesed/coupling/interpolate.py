@@ -2,8 +2,8 @@
 
 ``Function.eval`` costs a pull-back and a Basix tabulation per point; this module evaluates the same
 sums sum_i u_i phi_i(X) (and their gradients K^T grad_X phi_i) directly from flat arrays: cell dofs and
-reference basis polynomials fitted to the Basix element DOLFINx uses (:class:`fesed.mesh_data.SpaceData`,
-so the DOF layout is DOLFINx's), and the reference coordinates X that :mod:`fesed.locate` computes.
+reference basis polynomials fitted to the Basix element DOLFINx uses (:class:`fesed.coupling.mesh_data.SpaceData`,
+so the DOF layout is DOLFINx's), and the reference coordinates X that :mod:`fesed.coupling.locate` computes.
 Agreement with ``Function.eval`` (values) and the compiled UFL gradient (``fem.Expression``) is to
 round-off (tested at 1e-12 relative) for Lagrange P1/P2 on intervals, triangles, tetrahedra and Q1/Q2 on
 quadrilaterals and hexahedra, graded, and non-affine (Newton pull-back); DG0-2 and P3 work too (DOLFINx
@@ -15,7 +15,7 @@ cell data stay in cache): see :func:`benchmark`.
 
 Usage, per coupling step (build the locator and evaluators once)::
 
-    loc = locator.locate(x)                  # fesed.locate: cells + reference coordinates
+    loc = locator.locate(x)                  # fesed.coupling.locate: cells + reference coordinates
     U, gradU = U_eval.values_and_gradients(loc)   # (N, ncomp), (N, ncomp, gdim)
     eps = eps_eval.values(loc)[:, 0]
     gradp = p_eval.gradients(loc)[:, 0, :]
@@ -39,9 +39,9 @@ import numba
 import numpy as np
 from numba import prange
 
-from fesed.locate import PARALLEL_MIN, Location, _inverse, _q1_map
+from fesed.coupling.locate import PARALLEL_MIN, Location, _inverse, _q1_map
 from fesed import dolfinx_compat as compat
-from fesed.mesh_data import MeshData, SpaceData
+from fesed.coupling.mesh_data import MeshData, SpaceData
 
 NB = dict(cache=True, nogil=True)
 BLOCK = 256
@@ -296,7 +296,7 @@ def benchmark(n_particles: int = 100_000, n: int = 37, cell: str = "hexahedron",
 
     from dolfinx import fem
 
-    from fesed.locate import StructuredLocator, TreeLocator
+    from fesed.coupling.locate import StructuredLocator, TreeLocator
 
     msh = compat.create_box_mesh(MPI.COMM_SELF, np.zeros(3), np.ones(3), [n, n, n], cell)
     msh.geometry.x[:, 1] = msh.geometry.x[:, 1] ** 1.5

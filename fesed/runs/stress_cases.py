@@ -1,5 +1,5 @@
 """Stability stress cases: small set-ups driven toward the solver's limits, each run under the detectors of
-:mod:`fesed.stability` and summed up as one JSON-ready row.
+:mod:`fesed.runs.stability` and summed up as one JSON-ready row.
 
 Every function returns ``{"case", "params", "status", "failure", "metrics", "wall_s"}``: status "stable"
 (ran to the end, no fatal report), "caught" (a detector stopped it; ``failure`` is the report: check,
@@ -31,7 +31,7 @@ import warnings
 
 import numpy as np
 
-from fesed.stability import StabilityMonitor, _num, energy_bound_speed, guarded_run, mechanical_energy
+from fesed.runs.stability import StabilityMonitor, _num, energy_bound_speed, guarded_run, mechanical_energy
 
 D, RHO_S, RHO_F, MU, G = 0.27e-3, 2650.0, 1000.0, 1.0e-3, 9.81
 
@@ -210,8 +210,8 @@ def coupled_density(ratio: float, fluid_dt: float = 2e-4, t_end: float = 0.03,
     step, so dt_f beyond ~2 tau_p (tau_p = m / K) is unstable for light grains."""
     from fesed.closures import FluidForceConfig, settling_velocity
     from fesed.column import ColumnConfig
-    from fesed.coupled_scene import BedConfig, column_simulation
-    from fesed.coupling import CouplingConfig
+    from fesed.coupling.build import BedConfig, column_simulation
+    from fesed.coupling.loop import CouplingConfig
 
     rho_s = ratio * RHO_F
     H, W = 0.02, 0.01
@@ -243,7 +243,7 @@ def coupled_density(ratio: float, fluid_dt: float = 2e-4, t_end: float = 0.03,
 def coupled_high_re(d: float, fluid_dt: float = 2e-4, t_end: float = 0.25) -> dict:
     """One sand grain of diameter d settling from rest in a tall laminar column: Re_p = w d / nu."""
     from fesed.closures import settling_velocity
-    from fesed.coupled_scene import settling_grain
+    from fesed.coupling.build import settling_grain
 
     H = max(0.1, 40 * d)
     with warnings.catch_warnings():
@@ -306,10 +306,10 @@ def coupled_dense(eps_f: float = 0.36, fluid_dt: float = 5e-3, implicit: bool = 
 
 def dense_simulation(eps_f: float, fluid_dt: float, implicit: bool, cap: float = 0.70):
     """(CoupledSimulation, StabilityMonitor) of :func:`coupled_dense`."""
-    from fesed.averaging import AveragingParams
+    from fesed.coupling.averaging import AveragingParams
     from fesed.closures import FluidForceConfig
     from fesed.column import ColumnConfig, ColumnSolver
-    from fesed.coupling import ColumnFluid, CoupledSimulation, CouplingConfig
+    from fesed.coupling.loop import ColumnFluid, CoupledSimulation, CouplingConfig
     from fesed.dem import DEM, ContactParams, PlaneWall
 
     d = 1.0e-3

@@ -2,7 +2,7 @@
 
 Each function takes arrays (SI units; heights in the paper's y, 0 = the initial bed top) and a path, and
 returns the path; :func:`plot_all` draws every figure the saved data of a run allow
-(``fesed.report.load_run``) and returns (file names written, problems), a problem being a message, never
+(``fesed.sheetflow.report.load_run``) and returns (file names written, problems), a problem being a message, never
 an exception: plotting never fails a run. Axes are in mm and mm^2/s like the paper's.
 
 - fig. 2 :func:`plot_free_stream`: the free-stream velocity of eq. 12 over a period, the phases marked;
@@ -189,7 +189,7 @@ def plot_force_pdf(pdfs, phases, path, *, totals=None, title="Normal contact for
 
 
 def plot_all(data: dict, out_dir, only_missing: bool = False) -> tuple[list[str], list[str]]:
-    """Every figure the run's saved data (``fesed.report.load_run``) allow, into out_dir; with
+    """Every figure the run's saved data (``fesed.sheetflow.report.load_run``) allow, into out_dir; with
     ``only_missing`` only those not there yet. Returns (file names present, problem messages)."""
     out_dir = Path(out_dir)
     written, problems = [], []

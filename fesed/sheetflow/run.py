@@ -1,10 +1,10 @@
-"""The sheet-flow parts of a coupled run (:class:`fesed.coupled_run.CoupledRun`), for scenes with
+"""The sheet-flow parts of a coupled run (:class:`fesed.runs.coupled.CoupledRun`), for scenes with
 ``[particles.bed]`` (and, for the outputs, the wave forcing and ``[sheetflow]``).
 
-Order in the run: :class:`SheetFlowRun` builds or loads the settled bed (:mod:`fesed.sheetflow_bed`,
+Order in the run: :class:`SheetFlowRun` builds or loads the settled bed (:mod:`fesed.sheetflow.bed`,
 cached per ``particles.bed.cache``: a folder, "run" = the output folder, or "off") before the simulation
 exists; its particles become the DEM's; :meth:`SheetFlowRun.attach` then builds the recorder
-(``fesed.sheetflow_output.SheetFlowRecorder``: transport rate of eq. 14, profiles and micromechanics at
+(``fesed.sheetflow.output.SheetFlowRecorder``: transport rate of eq. 14, profiles and micromechanics at
 ``sheetflow.phases``) on the new simulation before the first step, so the settled bed at t0 is sampled too;
 :meth:`after_step` runs after every coupling step; :meth:`finish` returns the summary entries: ``bed`` (the
 bed: counts, y_bed, settling record, cache file), ``grains`` (:func:`grain_checks`) and the recorder's
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from fesed import parallel
-from fesed.sheetflow_bed import Bed, scene_bed
+from fesed.sheetflow.bed import Bed, scene_bed
 
 
 def is_sheetflow(scene) -> bool:
@@ -102,9 +102,9 @@ class SheetFlowRun:
         if sf is None:
             return
         try:
-            from fesed.sheetflow_output import SheetFlowRecorder
+            from fesed.sheetflow.output import SheetFlowRecorder
         except ImportError as e:
-            self.warnings.append(f"sheet-flow outputs not written: cannot import fesed.sheetflow_output "
+            self.warnings.append(f"sheet-flow outputs not written: cannot import fesed.sheetflow.output "
                                  f"({e})")
             return
         f = self.scene.fluid.forcing
@@ -138,7 +138,7 @@ class SheetFlowRun:
         self.history["u_eq12"].append(free_stream(sim.t, f.u1, f.u2, f.period) if wave else math.nan)
 
     def get_state(self) -> dict:
-        """For a checkpoint (fesed.checkpoint): the history and, where the recorder offers one, its state."""
+        """For a checkpoint (fesed.runs.checkpoint): the history and, where the recorder offers one, its state."""
         rec = self.recorder
         return {"history": {k: list(v) for k, v in self.history.items()},
                 "recorder": rec.get_state() if rec is not None and hasattr(rec, "get_state") else None}

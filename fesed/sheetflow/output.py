@@ -32,9 +32,9 @@ initial bed, unless a name says ``_abs``):
 - fields: the coupling step's averaged fields (``sim.fields``: grain positions at the step's start) and the
   fluid velocity at its end; so eps_s lags U_f by one fluid step (dt_f = T/200 for the paper's waves);
 - micromechanics (:func:`micro_quantities`), per grain: Voronoi volume fraction (the tessellation of all
-  grains, frozen ones included, periodic in x and z, bounded by the domain walls; ``fesed.voronoi``),
+  grains, frozen ones included, periodic in x and z, bounded by the domain walls; ``fesed.sheetflow.voronoi``),
   coordination number (contacts with positive overlap, frozen partners included) and, per contact, the
-  normal force over m g (``fesed.micromechanics``). Statistics (eq. A.1-A.2 profiles, PDFs, CN against
+  normal force over m g (``fesed.sheetflow.micromechanics``). Statistics (eq. A.1-A.2 profiles, PDFs, CN against
   Voronoi fraction) are of the mobile grains and of the contacts with at least one mobile grain; the
   profiles are on the paper's 1 x 30 x 1 grid of cells of height d starting at the domain bottom, b = 4 d,
   kernel-weighted means, blank where the same kernel's solid fraction is below 0.005 (above the grains);
@@ -58,7 +58,7 @@ Files (in out_dir): ``transport.csv`` (rows appended as the run goes, rewritten 
 ``profiles.npz`` / ``profiles.csv``, ``micro_<phase>.npz`` (the last capture used: positions, radii,
 contacts, per-grain values; and the pooled values, profiles and PDFs), ``force_network_<phase>.vtu`` and
 ``force_network.pvd``, ``sheetflow.json`` (what :meth:`finish` returns) and the PNG figures 2-9
-(``fesed.sheetflow_plots``, from the saved files, so ``fesed report`` redraws the same ones).
+(``fesed.sheetflow.plots``, from the saved files, so ``fesed report`` redraws the same ones).
 """
 from __future__ import annotations
 
@@ -309,8 +309,8 @@ def micro_quantities(snap: dict) -> dict:
     (coordination number), ``fn_total_over_mg`` (sum of |F_n| over the grain's contacts / its m g), per
     contact ``fn_over_mg`` (|F_n| / m g, m the pair's mean mass) and ``contact_mobile`` (at least one
     mobile grain) of a micro_snapshot."""
-    from fesed.micromechanics import coordination_number, normal_force_ratio, total_normal_force
-    from fesed.voronoi import voronoi_volume_fraction
+    from fesed.sheetflow.micromechanics import coordination_number, normal_force_ratio, total_normal_force
+    from fesed.sheetflow.voronoi import voronoi_volume_fraction
 
     x, n = snap["x"], len(snap["x"])
     walls = ~snap["periodic"]
@@ -339,7 +339,7 @@ def micro_profiles(y_p, values: dict, grid: np.ndarray, diameter: float, volume,
     volumes ``volume`` [m^3] over the area A [m^2]: the solid fraction by the same kernel) and, for each
     array in ``values``, the kernel-weighted horizontal mean, NaN where that eps_s < EPS_S_PROFILE (no
     grains there: the mean would only repeat the nearest grain's value)."""
-    from fesed.micromechanics import gaussian_profile
+    from fesed.sheetflow.micromechanics import gaussian_profile
 
     b = BANDWIDTH_D * diameter
     eps = np.asarray(gaussian_profile(y_p, volume, grid, b, area=area), dtype=float)
@@ -350,9 +350,9 @@ def micro_profiles(y_p, values: dict, grid: np.ndarray, diameter: float, volume,
 
 
 def micro_statistics(pool: dict) -> dict:
-    """PDFs (``fesed.micromechanics.probability_density``) of the pooled values and the CN-Voronoi
+    """PDFs (``fesed.sheetflow.micromechanics.probability_density``) of the pooled values and the CN-Voronoi
     relation, with the PDF peaks (the centre of the largest bin)."""
-    from fesed.micromechanics import cn_vs_voronoi, log_probability_density, probability_density
+    from fesed.sheetflow.micromechanics import cn_vs_voronoi, log_probability_density, probability_density
 
     out = {}
     for key, bins, log in (("phi_v", VORONOI_BINS, False), ("cn", CN_BINS, False),
@@ -425,7 +425,7 @@ class _PhaseStore:
 class SheetFlowRecorder:
     """Samples a sheet-flow CoupledSimulation and writes the outputs of the module docstring.
 
-    sim: a ``fesed.coupling.CoupledSimulation`` (ColumnFluid; a ChannelFluid works approximately, with
+    sim: a ``fesed.coupling.loop.CoupledSimulation`` (ColumnFluid; a ChannelFluid works approximately, with
     horizontal dof means); out_dir: folder (created); period T [s]; y_bed: top of the initial bed [m]
     (absolute: the paper's y = 0); diameter d [m]; phases: t/T of the profiles and micromechanics;
     spin_up_periods: whole periods left out of the averages; sample_every: time-series interval [s]
@@ -499,7 +499,7 @@ class SheetFlowRecorder:
 
     # ---- restart state -------------------------------------------------------------------------------
     def get_state(self) -> dict:
-        """Everything the recorder has gathered, for a checkpoint (fesed.checkpoint): the time series, the
+        """Everything the recorder has gathered, for a checkpoint (fesed.runs.checkpoint): the time series, the
         phase captures (profile sums, micromechanics sums, pooled values, first and last snapshots), the
         phases and periods already captured, the next sample time, the warnings. With a distributed DEM the
         micromechanics are rank 0's (computed there), the rest is the same on every rank."""
@@ -670,7 +670,8 @@ class SheetFlowRecorder:
             "plots": [],
         }
         _write_json(self.out_dir / "sheetflow.json", result)
-        from fesed import report, sheetflow_plots
+        from fesed.sheetflow import report
+        from fesed.sheetflow import plots as sheetflow_plots
 
         try:
             written, problems = sheetflow_plots.plot_all(report.load_run(self.out_dir), self.out_dir)
@@ -767,13 +768,13 @@ class SheetFlowRecorder:
             except Exception as e:  # noqa: BLE001
                 self.warnings.append(f"force network at t/T = {tag} not written: {type(e).__name__}: {e}")
         if entries:
-            from fesed.vtk_output import write_pvd
+            from fesed.output.vtk import write_pvd
 
             write_pvd(self.out_dir / "force_network.pvd", entries)
         return info
 
     def _write_network(self, tag: str, snap: dict) -> str:
-        from fesed.force_network import write_force_network
+        from fesed.sheetflow.force_network import write_force_network
 
         name = f"force_network_{tag}.vtu"
         write_force_network(self.out_dir / name, snap["x"], snap["i"], snap["j"], snap["fn"], lo=snap["lo"],
@@ -793,7 +794,7 @@ def _savez(path: Path, **arrays) -> None:
 
 
 def _write_json(path: Path, data: dict) -> None:
-    from fesed.summary import jsonable
+    from fesed.output.summary import jsonable
 
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(jsonable(data), indent=2) + "\n")

@@ -74,7 +74,7 @@ from typing import Any
 import numpy as np
 
 from fesed import __version__
-from fesed.schema import fmt
+from fesed.scene.schema import fmt
 
 CHECKPOINT_DIR = "checkpoints"
 FORMAT = 1
@@ -95,7 +95,7 @@ RESTART_KEYS = (
     "dem.threads",
     "dem.max_speed",
     "coupling.threads",
-    "coupling.outside",  # grains outside the fluid (fesed.outside): e.g. go on after an "error" stop
+    "coupling.outside",  # grains outside the fluid (fesed.runs.outside): e.g. go on after an "error" stop
     "dem.outside",
     "output.particles",
     "output.fields",

@@ -1,28 +1,28 @@
 """Scenes: one simulation described by typed, frozen dataclasses, loaded from TOML and validated once.
 
-A scene comes from a TOML file (the built-ins live in ``fesed/scenes/``), is patched by ``--set key=value``
+A scene comes from a TOML file (the built-ins live in ``fesed/scene/builtin/``), is patched by ``--set key=value``
 overrides and becomes a :class:`Scene`. Every check happens at this edge, so the engine and the output
 code can trust each field: unknown keys (with the nearest valid key), wrong types, missing keys, ranges
-(with units), all done by the generic machinery of :mod:`fesed.schema`, and the cross-field physics
+(with units), all done by the generic machinery of :mod:`fesed.scene.schema`, and the cross-field physics
 (particles inside the domain, no initial overlap, the time step against the contact time; the fluid's
-forcing and the solvers' own validation) of :mod:`fesed.scene_checks`. Derived defaults (``contact.kt``,
+forcing and the solvers' own validation) of :mod:`fesed.scene.checks`. Derived defaults (``contact.kt``,
 ``dem.skin``, ``dem.max_speed``, ``fluid.column.dt``, ...) are filled in, so a loaded scene is fully
 resolved and ``Scene.from_dict(scene.to_dict()) == scene``.
 Units are SI; each field carries ``units``, ``range`` (or ``choices``) and ``doc`` in its dataclass metadata.
 
 A scene is DEM-only (``[particles]`` with ``[domain]``, ``[contact]``, ``[dem]``), fluid-only (``[fluid]``,
-none of the DEM tables) or coupled (both, with an optional ``[coupling]``; run by :mod:`fesed.coupled_run`).
+none of the DEM tables) or coupled (both, with an optional ``[coupling]``; run by :mod:`fesed.runs.coupled`).
 The ``[fluid]`` tables mirror the solvers' configuration dataclasses: ``[fluid.channel]`` is
 ``fesed.fluid.ChannelConfig`` with its ``FluidConfig`` (``[fluid.channel.scheme]`` = ``SchemeConfig``,
 ``[fluid.channel.sgs]`` = ``SGSConfig``), ``[fluid.column]`` is ``fesed.column.ColumnConfig``, and
 ``[fluid.forcing]`` (the wave of eq. 12-13 or a constant pressure gradient) feeds either. Their fields,
 defaults and metadata are read from those classes by :func:`_mirror`, so a field added to a solver's
-dataclass appears in the scene; :func:`fesed.scene_checks.fluid_config` builds the solver's configuration
-from the scene. ``[coupling]`` (forces, averaging, inflow) becomes ``fesed.coupling.CouplingConfig`` in
-:mod:`fesed.coupled_run`.
+dataclass appears in the scene; :func:`fesed.scene.checks.fluid_config` builds the solver's configuration
+from the scene. ``[coupling]`` (forces, averaging, inflow) becomes ``fesed.coupling.loop.CouplingConfig`` in
+:mod:`fesed.runs.coupled`.
 
-This module holds the tables and the loading; the names of :mod:`fesed.schema` and
-:mod:`fesed.scene_checks` that callers use are re-exported here, so ``from fesed.scene import ...`` works
+This module holds the tables and the loading; the names of :mod:`fesed.scene.schema` and
+:mod:`fesed.scene.checks` that callers use are re-exported here, so ``from fesed.scene.tables import ...`` works
 for all of them.
 
 Adding a table, e.g. ``[sediment]``:
@@ -39,7 +39,7 @@ Adding a table, e.g. ``[sediment]``:
    ``to_dict``/``to_toml`` and ``fesed schema`` follow from the declaration.
 3. A key whose default is derived from others: ``default=None, derived="how"`` here, and fill it in
    :func:`_resolve_defaults`.
-4. Checks that involve several tables: a ``_check_sediment(scene)`` in :mod:`fesed.scene_checks`, called
+4. Checks that involve several tables: a ``_check_sediment(scene)`` in :mod:`fesed.scene.checks`, called
    from ``check_scene``.
 """
 
@@ -58,15 +58,15 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, get_args, get_origin, get_type_hints
 
-from fesed import schema
-from fesed.outside import POLICIES as OUTSIDE_POLICIES
+from fesed.scene import schema
+from fesed.runs.outside import POLICIES as OUTSIDE_POLICIES
 from fesed.column.config import CLOSURES, ColumnConfig
 from fesed.column.config import GRAIN_VELOCITIES as COLUMN_GRAIN_VELOCITIES
 from fesed.column.config import MIXING_LENGTHS as COLUMN_MIXING_LENGTHS
 from fesed.column.config import FORCING_CONTROLS as COLUMN_FORCING_CONTROLS
 from fesed.column.config import STARTS as COLUMN_STARTS
 from fesed.fluid.config import ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig, SGSConfig
-from fesed.scene_checks import (
+from fesed.scene.checks import (
     Derived,
     FluidDerived,
     Population,
@@ -81,7 +81,7 @@ from fesed.scene_checks import (
     population,
     scene_contact_time,
 )
-from fesed.schema import (
+from fesed.scene.schema import (
     AUTO,
     Interval,
     IntOrAuto,
@@ -130,7 +130,7 @@ __all__ = [
     "read_raw",
     "scene_from_dict",
     "schema_fields",
-    # re-exported from fesed.schema
+    # re-exported from fesed.scene.schema
     "Interval",
     "SceneError",
     "default_text",
@@ -141,7 +141,7 @@ __all__ = [
     "scene_table",
     "table",
     "type_text",
-    # re-exported from fesed.scene_checks
+    # re-exported from fesed.scene.checks
     "Derived",
     "FluidDerived",
     "Population",
@@ -168,7 +168,7 @@ OUTSIDE_DOC = (
     "checkpoint with --checkpoint-every); reflect: mirror the grain back across the face it crossed, normal "
     "velocity reversed; freeze: hold it there, velocity zero, never integrated again; remove: take it out "
     "of the DEM. reflect / freeze / remove: counted in summary.json's outside block, status "
-    "grains-reflected / grains-frozen / grains-removed, not under mpirun (fesed.outside)"
+    "grains-reflected / grains-frozen / grains-removed, not under mpirun (fesed.runs.outside)"
 )
 
 
@@ -313,7 +313,7 @@ class ParticleSpec:
 
 @scene_table
 class Bed:
-    """A sheet-flow bed (paper section 4.1; fesed.sheetflow_bed): frozen hexagonally close-packed bottom
+    """A sheet-flow bed (paper section 4.1; fesed.sheetflow.bed): frozen hexagonally close-packed bottom
     layers (rows of grains along z, rows sqrt(3)/2 d apart along x: the box must tile, domain x length an
     even number of sqrt(3)/2 d, z length a whole number of d) and mobile grains poured above them as a
     jittered loose lattice and settled by the DEM alone under buoyant gravity (1 - rho_f/rho_s) g. Give the
@@ -686,7 +686,7 @@ SHEETFLOW_PHASES = (0.0, 0.1, 0.21, 0.3, 0.4, 0.5, 0.6, 0.71, 0.8, 0.9)
 @scene_table
 class SheetFlow:
     """Sheet-flow outputs of a coupled scene with [particles.bed] and the wave forcing (section 4;
-    fesed.sheetflow_output.SheetFlowRecorder): transport rate q(t) of eq. 14, net rate, profiles and
+    fesed.sheetflow.output.SheetFlowRecorder): transport rate q(t) of eq. 14, net rate, profiles and
     micromechanics at phases t/T of the wave of eq. 12 (absolute time: t/T = 0 at t = 0)."""
 
     phases: tuple[float, ...] = param(
@@ -704,7 +704,7 @@ class SheetFlow:
 
 @scene_table
 class Coupling:
-    """CFD-DEM coupling of a scene with both [particles] and [fluid] (fesed.coupling.CouplingConfig).
+    """CFD-DEM coupling of a scene with both [particles] and [fluid] (fesed.coupling.loop.CouplingConfig).
 
     One fluid step per n = fluid dt / dem.dt DEM sub-steps (n implied by the two time steps). Gravity is
     [body].gravity for both phases; buoyancy is a fluid force here (leave body.buoyancy_density at 0).
@@ -854,7 +854,7 @@ def apply_overrides(raw: dict, overrides: Iterable[str]) -> dict:
 
 def builtin_scenes() -> dict[str, Path]:
     """Built-in scene name -> path of its TOML file."""
-    folder = resources.files("fesed") / "scenes"
+    folder = resources.files("fesed.scene") / "builtin"
     return {
         Path(p.name).stem: Path(str(p))
         for p in sorted(folder.iterdir(), key=lambda p: Path(p.name).stem)

@@ -1,5 +1,5 @@
 """Particle location in the cells of the fluid mesh: the cell of each particle centre and its reference
-coordinates X in that cell (what :mod:`fesed.interpolate` needs to evaluate fields there).
+coordinates X in that cell (what :mod:`fesed.coupling.interpolate` needs to evaluate fields there).
 
 Two paths, one result (:class:`Location`):
 
@@ -48,7 +48,7 @@ import numpy as np
 from numba import prange
 
 from fesed import dolfinx_compat as compat
-from fesed.mesh_data import MeshData
+from fesed.coupling.mesh_data import MeshData
 
 NB = dict(cache=True, nogil=True)
 AXIS_NAMES = {"x": 0, "y": 1, "z": 2}
@@ -62,7 +62,7 @@ class NotStructuredError(ValueError):
 class Location:
     """Where the particles are: cell index (int32, -1 outside) and reference coordinates X (N, tdim).
 
-    ``mesh_data`` is the :class:`fesed.mesh_data.MeshData` the cells refer to.
+    ``mesh_data`` is the :class:`fesed.coupling.mesh_data.MeshData` the cells refer to.
     """
 
     cells: np.ndarray

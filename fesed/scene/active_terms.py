@@ -6,15 +6,15 @@ contact law's parts (rotation and the tangential history only with friction: wit
 walls the engine keeps no history, and rotation has no effect on the motion, torques coming only from
 the tangential force), walls and periodic axes, gravity and buoyancy (reduced gravity or an external
 force in DEM-only scenes, a fluid force in coupled ones); for the fluid its mode and the solver's
-models (:func:`fesed.scene_checks.active_models`); for a coupled scene the fluid forces on the grains
+models (:func:`fesed.scene.checks.active_models`); for a coupled scene the fluid forces on the grains
 (drag law, lift, pressure gradient, buoyancy, added mass, lubrication), the averaged fields and
 whether drag is semi-implicit. Nothing here imports DOLFINx or compiles a kernel.
 """
 
 from __future__ import annotations
 
-from fesed.scene import Scene
-from fesed.scene_checks import _fluid_dt, active_models, fluid_config, population
+from fesed.scene.tables import Scene
+from fesed.scene.checks import _fluid_dt, active_models, fluid_config, population
 
 AXES = "xyz"
 
@@ -86,7 +86,7 @@ def format_active_terms(active: dict) -> str:
     """The start-up block: one line each for the fluid, the grains, the forces and the averaging."""
     lines = ["active terms and models:"]
     if active["fluid"]:
-        from fesed.scene_checks import format_active
+        from fesed.scene.checks import format_active
 
         lines.append(f"  fluid      {format_active(active)}")
     else:

@@ -3,7 +3,7 @@
 The loop: write the resolved scene, build the solver (``fesed.fluid.channel.VANSChannel`` for
 ``fluid.mode = "channel"``, ``fesed.column.ColumnSolver`` for ``"column"``), sample at t0, step to
 ``run.t_end`` sampling every ``run.output_every`` (horizontally averaged profiles always; the XDMF fields in
-channel mode), then write ``summary.json`` and ``profiles.png``. With checkpoints (fesed.checkpoint) the
+channel mode), then write ``summary.json`` and ``profiles.png``. With checkpoints (fesed.runs.checkpoint) the
 state of either backend (``get_state``: the solver's, the profiles so far, for the channel the fields file
 and its outputs) is written at the chosen steps and a restart goes on from it.
 
@@ -26,14 +26,14 @@ import numpy as np
 from mpi4py import MPI
 
 from fesed import __version__, parallel
-from fesed.active_terms import active_terms
-from fesed.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
+from fesed.scene.active_terms import active_terms
+from fesed.runs.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
                               start_checkpointing)
-from fesed.progress import Progress
-from fesed.run_control import execute
-from fesed.scene import Scene
-from fesed.scene_checks import FluidDerived, derive_fluid, format_active
-from fesed.summary import format_checkpoints, platform_info, write_summary
+from fesed.runs.progress import Progress
+from fesed.runs.control import execute
+from fesed.scene.tables import Scene
+from fesed.scene.checks import FluidDerived, derive_fluid, format_active
+from fesed.output.summary import format_checkpoints, platform_info, write_summary
 
 PLOT_NAME = "profiles.png"
 MKM_FILE = Path("mkm_channel_retau180") / "DNS_channel_Retau_180.d"
@@ -42,7 +42,7 @@ MKM_FILE = Path("mkm_channel_retau180") / "DNS_channel_Retau_180.d"
 def shared_data_dir() -> Path | None:
     """The shared data folder: $FESED_SHARED_DATA, else <repo>/../shared/data; None where absent."""
     env = os.environ.get("FESED_SHARED_DATA")
-    path = Path(env) if env else Path(__file__).resolve().parents[2] / "shared" / "data"
+    path = Path(env) if env else Path(__file__).resolve().parents[3] / "shared" / "data"
     return path if path.is_dir() else None
 
 
@@ -67,7 +67,7 @@ class _SolverRun:
 class _ChannelRun(_SolverRun):
     """The VANS channel: layer-averaged profiles, XDMF fields in ``out_dir`` (when ``fields``).
 
-    Restarted (``restart``, fesed.checkpoint), the fields go on in the file the checkpointed run wrote,
+    Restarted (``restart``, fesed.runs.checkpoint), the fields go on in the file the checkpointed run wrote,
     appended, when it holds exactly the outputs until the checkpoint; otherwise (it is missing, or holds later
     outputs: a restart from an older checkpoint) in a new ``fluid.restart-<k>.xdmf``, named in ``notes``."""
 
@@ -299,7 +299,7 @@ def run_fluid_scene(scene: Scene, out_dir: str | Path, progress: bool = True, *,
     ``summary["status"]``: "ok", "solver-failure" (FluidSolveError / ColumnSolverError: ``failure``
     names step, time and sub-solve; the outputs written so far stay), "interrupted" (Ctrl-C) or "error"
     (anything else; re-raised once the summary is written). The caller checks ``out_dir``.
-    ``checkpoint_every`` [s], ``checkpoint_keep`` and ``restart``: as :func:`fesed.dem_scene.run_dem_scene`
+    ``checkpoint_every`` [s], ``checkpoint_keep`` and ``restart``: as :func:`fesed.runs.dem_only.run_dem_scene`
     (column and channel modes; the channel in serial runs).
     """
     return execute(FluidRun(scene, Path(out_dir), progress=progress, checkpoint_every=checkpoint_every,
@@ -312,7 +312,7 @@ class FluidRun:
     def __init__(self, scene: Scene, out_dir: Path, *, progress: bool = True,
                  checkpoint_every: float | None = None, restart: Restart | None = None,
                  checkpoint_keep: int | None = None):
-        from fesed.dem_scene import prepare_out_dir
+        from fesed.runs.dem_only import prepare_out_dir
 
         self._wall0 = time.perf_counter()
         self.scene, self.out_dir = scene, out_dir
@@ -336,7 +336,7 @@ class FluidRun:
                             if checkpoint_every else None, restart)
 
     def checkpoint_state(self) -> dict:
-        """The solver's state, the profiles so far, counters and timers (fesed.checkpoint)."""
+        """The solver's state, the profiles so far, counters and timers (fesed.runs.checkpoint)."""
         return {"backend": self.backend.get_state(), "step": self.step, "timers": dict(self.timers),
                 "rng": random_state()}
 
@@ -387,7 +387,7 @@ class FluidRun:
                 raise KeyboardInterrupt
 
     def _record_failure(self, e: Exception) -> None:
-        from fesed.stability import solver_failure
+        from fesed.runs.stability import solver_failure
 
         info = self.backend.failure(e)
         report = solver_failure(e)  # the same check / quantity / value (PETSc reason) as coupled runs report
@@ -469,7 +469,7 @@ class FluidRun:
 
     def _plot(self, profiles: dict, measurements: dict) -> str | None:
         """profiles.png; a plotting problem is a warning in the summary, never a failed run."""
-        from fesed import plots
+        from fesed.output import fluid_plots as plots
 
         path = self.out_dir / PLOT_NAME
         title = f"{self.scene.name}: {format_mode(self.derived.active)}"

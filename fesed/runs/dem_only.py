@@ -18,16 +18,16 @@ from types import ModuleType
 import numpy as np
 
 from fesed import __version__, parallel
-from fesed.active_terms import active_terms
-from fesed.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
+from fesed.scene.active_terms import active_terms
+from fesed.runs.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
                               start_checkpointing)
-from fesed.outside import STOPPED, GrainsOutside, OutsidePolicy, beyond, open_box
-from fesed.progress import Progress
-from fesed.run_control import execute
-from fesed.scene import Scene
-from fesed.scene_checks import contact_time, derive, effective_gravity, resolve_threads
-from fesed.summary import platform_info, threads_info, write_summary
-from fesed.vtk_output import ParticleSeries
+from fesed.runs.outside import STOPPED, GrainsOutside, OutsidePolicy, beyond, open_box
+from fesed.runs.progress import Progress
+from fesed.runs.control import execute
+from fesed.scene.tables import Scene
+from fesed.scene.checks import contact_time, derive, effective_gravity, resolve_threads
+from fesed.output.summary import platform_info, threads_info, write_summary
+from fesed.output.vtk import ParticleSeries
 
 
 class OutputDirError(RuntimeError):
@@ -41,12 +41,12 @@ def _engine(engine: ModuleType | None) -> ModuleType:
 def initial_particles(scene: Scene, engine: ModuleType | None = None) -> dict[str, np.ndarray | None]:
     """Arrays x (m), radius (m), density (kg/m3), v (m/s), omega (rad/s), frozen of the scene's particles.
 
-    A sheet-flow bed (``[particles.bed]``) is built or loaded from its cache (:mod:`fesed.sheetflow_bed`;
+    A sheet-flow bed (``[particles.bed]``) is built or loaded from its cache (:mod:`fesed.sheetflow.bed`;
     ``cache = "run"`` has no output folder here, so the bed is built without a cache).
     """
     p = scene.particles
     if p.bed is not None:
-        from fesed.sheetflow_bed import scene_bed
+        from fesed.sheetflow.bed import scene_bed
 
         return scene_bed(scene).particles()
     if p.lattice is not None:
@@ -148,7 +148,7 @@ def build_dem(scene: Scene, engine: ModuleType | None = None, particles: dict | 
 
 def find_blow_up(dem, max_speed: float) -> dict | None:
     """The worst particle if any position or velocity is NaN/Inf, a pair or wall overlap exceeds 10 % of
-    d, or a speed exceeds ``max_speed`` (m/s); the dict also holds the fesed.stability report's check,
+    d, or a speed exceeds ``max_speed`` (m/s); the dict also holds the fesed.runs.stability report's check,
     quantity, value, limit and location.
 
     Collective for a distributed engine: the report of the lowest rank that has one, with the bad
@@ -165,8 +165,8 @@ def find_blow_up(dem, max_speed: float) -> dict | None:
 
 def _find_blow_up_here(dem, max_speed: float) -> dict | None:
     """NaN/Inf, overlap above 10 % of d (pairs and walls) or a speed above ``max_speed`` on this rank
-    (fesed.stability.dem_failure), as a blow-up dict."""
-    from fesed.stability import dem_failure
+    (fesed.runs.stability.dem_failure), as a blow-up dict."""
+    from fesed.runs.stability import dem_failure
 
     bad = dem_failure(dem, max_speed)
     return None if bad is None else bad.blow_up_dict()
@@ -178,7 +178,7 @@ def blow_up_report(bad: dict, step_name: str, step: int, time_s: float, series) 
     entries = series.entries if series else []
     last = f"{entries[-1][1]} (t = {entries[-1][0]:.6g} s)" if entries else "none"
     pos = ", ".join(f"{c:.4g}" for c in bad["position"])
-    # a fesed.stability report names its own location (a fluid dof, a pair, a sub-solve)
+    # a fesed.runs.stability report names its own location (a fluid dof, a pair, a sub-solve)
     where = bad.get("where") or f"particle id {bad['particle_id']} at ({pos}) m"
     bad.update(
         step=step,
@@ -344,10 +344,10 @@ def run_dem_scene(
     ``summary["status"]`` is "ok", "blow-up" (NaN/Inf or a speed above dem.max_speed; the last good
     snapshot stays on disk), "grains-outside" (grains left the box across an open face under
     ``dem.outside = "error"``), "grains-reflected", "grains-frozen", "grains-removed" (under that policy,
-    grains were handled: fesed.outside; the summary's ``outside`` block), "interrupted" (Ctrl-C) or
+    grains were handled: fesed.runs.outside; the summary's ``outside`` block), "interrupted" (Ctrl-C) or
     "error" (the engine raised; re-raised once the summary is written). The caller decides whether ``out_dir`` may be non-empty; no file is deleted.
     ``engine`` replaces the ``fesed.dem`` module (tests use a stand-in). ``checkpoint_every`` [s]: write a
-    checkpoint (fesed.checkpoint) every that much simulated time, at the end and when interrupted;
+    checkpoint (fesed.runs.checkpoint) every that much simulated time, at the end and when interrupted;
     ``checkpoint_keep``: how many of the newest to keep (None: 2); ``restart``: continue from that
     checkpoint of this run.
     """
@@ -385,7 +385,7 @@ class DemRun:
         with _timed(self.timers, "setup"):
             parallel.on_root(self.comm, prepare_out_dir, out_dir, scene)
             self.dem = build_dem(scene, engine, comm=self.comm)
-        # the open faces of the box and what happens to grains beyond them (fesed.outside)
+        # the open faces of the box and what happens to grains beyond them (fesed.runs.outside)
         self.box = open_box(scene.domain, scene.walls)
         self.open = bool(np.isfinite(np.concatenate(self.box)).any())
         self.outside = OutsidePolicy(scene.dem.outside, "the box", "dem.outside", comm=self.comm)
@@ -400,7 +400,7 @@ class DemRun:
 
     # ---- checkpoints -----------------------------------------------------------------------------------
     def checkpoint_state(self) -> dict:
-        """Everything the loop needs to go on from here (fesed.checkpoint)."""
+        """Everything the loop needs to go on from here (fesed.runs.checkpoint)."""
         return {
             "engine": self.dem.get_state(),
             "step": self.step,
@@ -487,7 +487,7 @@ class DemRun:
 
     def _output(self) -> None:
         """The snapshot of an output step. The state is complete before it: a checkpoint taken when it
-        fails (an I/O error, fesed.run_control) records it as pending, and the restart writes it."""
+        fails (an I/O error, fesed.runs.control) records it as pending, and the restart writes it."""
         self._consistent, self._output_pending = True, True
         self._snapshot()
         self._output_pending = False
@@ -554,7 +554,7 @@ class DemRun:
                 "last": entries[-1][1] if entries else None,
             },
             "measurements": measurements,
-            # grains beyond an open face of the box (fesed.outside); None: the box has none
+            # grains beyond an open face of the box (fesed.runs.outside); None: the box has none
             "outside": self.outside_stop or (self.outside.summary() if self.open else None),
             "platform": platform_info(),
             "threads": threads_info(scene, dem=dem.threads),

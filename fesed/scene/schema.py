@@ -7,7 +7,7 @@ is passed to :func:`parse` and :func:`apply_overrides`. Parsing collects every p
 dotted key (unknown keys with the nearest valid key, wrong types, missing keys, out-of-range values),
 and raises them together as one :class:`SceneError`.
 
-This module knows nothing of DEM or of any concrete table; those live in :mod:`fesed.scene`.
+This module knows nothing of DEM or of any concrete table; those live in :mod:`fesed.scene.tables`.
 """
 
 from __future__ import annotations
@@ -193,7 +193,7 @@ def _hints(cls: type) -> dict:
 
 class IntOrAuto:
     """Type marker of a count that may be left to the machine: a positive integer, or the string "auto"
-    (resolved where the run starts, e.g. :func:`fesed.scene_checks.resolve_threads`). A range applies to
+    (resolved where the run starts, e.g. :func:`fesed.scene.checks.resolve_threads`). A range applies to
     the integer only."""
 
 

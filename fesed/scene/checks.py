@@ -32,10 +32,10 @@ from fesed.fluid.config import (
     SGSConfig,
     SteadyForcing,
 )
-from fesed.schema import AUTO, Interval, SceneError, fmt, out_of_range
+from fesed.scene.schema import AUTO, Interval, SceneError, fmt, out_of_range
 
 if TYPE_CHECKING:
-    from fesed.scene import Domain, Fluid, Particles, Scene, Wall
+    from fesed.scene.tables import Domain, Fluid, Particles, Scene, Wall
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ def population(p: Particles, domain: Domain | None = None) -> Population:
         b = p.bed
         n = 0
         if domain is not None:
-            from fesed.sheetflow_bed import hex_grid, total_count
+            from fesed.sheetflow.bed import hex_grid, total_count
 
             lx, lz = domain.hi[0] - domain.lo[0], domain.hi[2] - domain.lo[2]
             n = total_count(hex_grid(lx, lz, b.diameter), b.count, b.depth) if lx > 0 and lz > 0 else 0
@@ -345,7 +345,7 @@ def explicit_drag_limit(law: str, d: float, rho_s: float, rho_f: float, mu_f: fl
                         eps_s: float = 0.6) -> float:
     """Largest fluid time step [s] at which explicit drag feedback is stable in a bed of solid fraction
     eps_s: 2 rho_f eps_f / beta, beta = eps_s K / V_p the drag coefficient per unit volume [kg/(m^3 s)]
-    (K of the drag law at creeping slip; section 3 of fesed.coupling)."""
+    (K of the drag law at creeping slip; section 3 of fesed.coupling.loop)."""
     from fesed.closures import drag_law
 
     K = drag_law(law)(d, 1e-6, 1.0 - eps_s, rho_f, mu_f)
@@ -354,7 +354,7 @@ def explicit_drag_limit(law: str, d: float, rho_s: float, rho_f: float, mu_f: fl
 
 
 def _check_coupling(scene: Scene) -> list[str]:
-    """A coupled scene (fesed.coupled_run): the DEM box = the fluid's (column or channel), the time steps."""
+    """A coupled scene (fesed.runs.coupled): the DEM box = the fluid's (column or channel), the time steps."""
     from fesed.closures import DRAG_LAWS  # Numba, not DOLFINx; only coupled scenes need it
 
     c, fl, dom, errs = scene.coupling, scene.fluid, scene.domain, []
@@ -545,9 +545,9 @@ def _check_particles(scene: Scene) -> list[str]:
 
 
 def _check_bed(scene: Scene) -> list[str]:
-    """A sheet-flow bed (fesed.sheetflow_bed): a periodic box that the frozen close-packed layers tile, a
+    """A sheet-flow bed (fesed.sheetflow.bed): a periodic box that the frozen close-packed layers tile, a
     size (count or depth) above the frozen layers, a pour lattice without overlaps that fits the box."""
-    from fesed.sheetflow_bed import GEOMETRY_TOL, ROW, frozen_top, hex_grid, pour_height, total_count
+    from fesed.sheetflow.bed import GEOMETRY_TOL, ROW, frozen_top, hex_grid, pour_height, total_count
 
     b, dom, errs = scene.particles.bed, scene.domain, []
     d = b.diameter

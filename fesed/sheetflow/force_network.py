@@ -4,7 +4,7 @@ One line cell per contact, from the centre of particle i to the centre of partic
 across a periodic face is drawn from i to the periodic image of j nearest to i (the minimum image), so
 every line is a short contact segment whose j end may stick out of the box by up to one diameter. Cell
 data: ``force`` |F_n| [N]; ``force_ratio`` |F_n| / (m g) [-] (pair mean mass, see
-``fesed.micromechanics.normal_force_ratio``) when masses are given; ``normal_force`` (the vector on i
+``fesed.sheetflow.micromechanics.normal_force_ratio``) when masses are given; ``normal_force`` (the vector on i
 by j [N]) when vectors are given; ``i``, ``j`` the particle ids. In ParaView: Tube filter, colour and
 radius by ``force``.
 """
@@ -17,7 +17,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 
-from fesed.micromechanics import normal_force_ratio, rows_of
+from fesed.sheetflow.micromechanics import normal_force_ratio, rows_of
 
 
 def write_force_network(path, x, i, j, fn, *, lo=None, hi=None, periodic=None, mass=None, g: float = 9.81,

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from fesed.scene import Derived, Scene
+from fesed.scene.tables import Derived, Scene
 
 
 def jsonable(obj: Any) -> Any:
@@ -39,9 +39,9 @@ def platform_info() -> dict:
 
 def threads_info(scene: Scene, **used: int) -> dict:
     """The ``threads`` entry of summary.json: the Numba threads each part ran with (a scene's "auto"
-    resolved by fesed.scene_checks.resolve_threads), what the scene asked for, and the threads this
+    resolved by fesed.scene.checks.resolve_threads), what the scene asked for, and the threads this
     process could start (with where that number came from)."""
-    from fesed.scene_checks import available_threads
+    from fesed.scene.checks import available_threads
 
     n, source = available_threads()
     asked = {"dem": scene.dem.threads if scene.dem is not None else None,
@@ -86,7 +86,7 @@ def format_check(scene: Scene, derived: Derived) -> str:
 
 
 def _threads_text(threads: int | str) -> str:
-    from fesed.scene_checks import resolve_threads
+    from fesed.scene.checks import resolve_threads
 
     return f"{resolve_threads(threads)} thread(s)" + (" (auto)" if threads == "auto" else "")
 

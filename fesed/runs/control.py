@@ -148,7 +148,7 @@ def remove_temporaries(out_dir: Path) -> list[str]:
     """Remove what a failed write leaves in ``out_dir``: snapshot, series, summary and table files being
     written (``*.vtu.tmp``, ``*.pvd.tmp``, ``*.json.tmp``, ``*.csv.tmp``, ``*.tmp.npz``) and checkpoint
     folders being written (``checkpoints/ckpt-*.partial``); returns their names."""
-    from fesed.checkpoint import CHECKPOINT_DIR
+    from fesed.runs.checkpoint import CHECKPOINT_DIR
 
     out_dir, gone = Path(out_dir), []
     for pattern in ("*.vtu.tmp", "*.pvd.tmp", "*.json.tmp", "*.csv.tmp", "*.tmp.npz"):
@@ -180,7 +180,7 @@ def end_after_io_error(run, e: OSError) -> None:
     the checkpoints folder; summary.json written if it can be; then RunIOError with one line saying all
     that. Under MPI every rank calls it at the same point (the error came through fesed.parallel.on_root)."""
     from fesed import parallel
-    from fesed.checkpoint import CHECKPOINT_DIR, restart_command
+    from fesed.runs.checkpoint import CHECKPOINT_DIR, restart_command
 
     what = io_error_text(e)
     comm = getattr(run, "comm", None)

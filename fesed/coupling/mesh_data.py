@@ -12,9 +12,9 @@ a :class:`SpaceData` if the function space changes (coefficients are read from t
 evaluation, so changing values need nothing).
 
 MPI: construction makes no collective calls and packs the cells local to the rank (owned and ghost);
-the distributed coupling (fesed.locate, tests/mpi) works on these local cells.
+the distributed coupling (fesed.coupling.locate, tests/mpi) works on these local cells.
 
-The DOLFINx calls of ``fesed.locate``, ``fesed.interpolate`` and this module go through
+The DOLFINx calls of ``fesed.coupling.locate``, ``fesed.coupling.interpolate`` and this module go through
 ``fesed.dolfinx_compat`` (the one module to edit when porting).
 """
 from __future__ import annotations

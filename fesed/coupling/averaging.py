@@ -2,7 +2,7 @@ r"""Diffusion-based averaging of particle data into Eulerian fields (eq. 10-11; 
 
 Per coupling step, for each particle quantity w_p (volume V_p, volume flux V_p U_p, fluid force f_p):
 
-1. **deposit** (Numba, O(N), the kernels in ``fesed.deposit``): b_i = sum_p w_p phi_i(x_p), the P1/Q1
+1. **deposit** (Numba, O(N), the kernels in ``fesed.coupling.deposit``): b_i = sum_p w_p phi_i(x_p), the P1/Q1
    basis functions at the particle centre (``deposit="basis"``), or eq. (10)'s cell average spread over the
    cell's DOFs by int_c phi_i / |c| (``deposit="cell"``). Both are partitions of unity: sum_i b_i = sum_p w_p.
 2. **density**: phi = b / (m A_t) with m_i = int phi_i dx the lumped mass (``mass="lumped"``), or
@@ -24,7 +24,7 @@ exactly), mirrored at walls. The differences are the time discretisation (L2, a 
 dominates on coupling meshes: 8-19% at b/h = 2.5 (any steps >= 4), 2-4% at b/h = 4 and 2% at b/h = 8 with
 8 steps (Q1, measured). Smooth many-particle fields are much more accurate.
 
-1DV. An interval mesh in the vertical, particles located by height (``fesed.locate`` axes (1,)), A_t the
+1DV. An interval mesh in the vertical, particles located by height (``fesed.coupling.locate`` axes (1,)), A_t the
 horizontal area: the deposit is the horizontal average, then the vertical filter; no other code path. On a
 structured Q1 box the horizontal average of the 3D result equals the 1DV result (tested).
 
@@ -72,10 +72,10 @@ import ufl
 from dolfinx import fem
 
 from fesed import dolfinx_compat as compat
-from fesed.deposit import cell_basis_weights, deposit_basis, deposit_cell, expand, fold
+from fesed.coupling.deposit import cell_basis_weights, deposit_basis, deposit_cell, expand, fold
 from fesed.forms.averaging import BACKWARD_EULER, BDF2, lumped_mass, mass, stiffness
-from fesed.locate import Location
-from fesed.mesh_data import SpaceData
+from fesed.coupling.locate import Location
+from fesed.coupling.mesh_data import SpaceData
 SCHEMES = {"bdf2": BDF2, "backward-euler": BACKWARD_EULER}
 PREFIX = "fesed_averaging_"
 DEFAULT_OPTIONS = {"ksp_type": "cg", "pc_type": "jacobi", "ksp_rtol": 1e-8, "ksp_atol": 1e-300,
@@ -172,7 +172,7 @@ class Averager:
     Parameters
     ----------
     V: scalar continuous Lagrange space of degree 1 (P1; Q1 on quadrilaterals and hexahedra).
-    locator: a ``fesed.locate`` locator of V's mesh (used where positions, not a Location, are given).
+    locator: a ``fesed.coupling.locate`` locator of V's mesh (used where positions, not a Location, are given).
     params: :class:`AveragingParams`.
     V_vector: the vector space (default: V's element with one component per vector axis; it must share
         V's dofmap).
@@ -535,7 +535,7 @@ class Averager:
         cap = self.params.cap
         over = (eps > cap) & ~self._is_slave
         self.n_capped = int(self.comm.allreduce(int(np.count_nonzero(over)), op=MPI.SUM))
-        # (uncapped value, local dof) of this rank's largest eps_s where any was capped (fesed.stability)
+        # (uncapped value, local dof) of this rank's largest eps_s where any was capped (fesed.runs.stability)
         self.eps_s_peak = (float(eps[np.argmax(eps)]), int(np.argmax(eps))) if over.any() else None
         removed = self.comm.allreduce(float(self.m[over] @ (eps[over] - cap)), op=MPI.SUM)
         self._store(self.eps_s, np.minimum(eps, cap)[:, None])

@@ -2,10 +2,10 @@ r"""The CFD-DEM coupling loop (paper section 3): one fluid step per n DEM sub-st
 
 One coupling step t -> t + dt_f, :meth:`CoupledSimulation.step`::
 
-    particles x, v  --locate-->  cells, reference coordinates          (fesed.locate)
-                    --average--> eps_s, eps_s U_s, force density       (fesed.averaging, eq. 10-11)
+    particles x, v  --locate-->  cells, reference coordinates          (fesed.coupling.locate)
+                    --average--> eps_s, eps_s U_s, force density       (fesed.coupling.averaging, eq. 10-11)
                     --fluid-->   U_f, p at t + dt_f                    (fesed.column or fesed.fluid)
-                    --evaluate-> U_f, eps_f, grad p (, vorticity) at the particles  (fesed.interpolate)
+                    --evaluate-> U_f, eps_f, grad p (, vorticity) at the particles  (fesed.coupling.interpolate)
                     --forces-->  drag, lift, pressure, ... per particle (fesed.closures)
                     --dem-->     n = dt_f / dt_dem sub-steps with the fluid force frozen in dem.f_ext
 
@@ -77,9 +77,9 @@ part back (same rank count: bit for bit).
 MPI, the 2D/3D channel: the mesh partitioned in the DEM's x slabs (``fesed.fluid.mesh.x_slab_partition``:
 rank r owns the cell columns of its slab and holds the columns within the DEM skin beyond each face,
 periodically across the x faces, as ghost cells; the DEM built with the same fixed cuts,
-``DistributedDEM(cuts=...)``, as :func:`fesed.coupled_run.build_simulation` does). A grain moves less than
+``DistributedDEM(cuts=...)``, as :func:`fesed.runs.coupled.build_simulation` does). A grain moves less than
 half the skin out of its slab between two migrations, so every rank's grains lie in its local cells: they are
-located on the rank's part of the global lattice (``fesed.locate``, -1 elsewhere; a grain in no local cell
+located on the rank's part of the global lattice (``fesed.coupling.locate``, -1 elsewhere; a grain in no local cell
 stops the run with an error), deposited into the local dofs of owned and ghost cells and the ghost rows
 summed into their owners (``Averager.distributed_particles``), the fields evaluated there (their ghost
 values updated after each solve); sums over grains are allreduced as for the column, integrals over the
@@ -100,14 +100,14 @@ import ufl
 from dolfinx import fem
 
 from fesed import dolfinx_compat as compat
-from fesed.averaging import Averager, AveragedFields, AveragingParams, constraint_for_domain, transfer
+from fesed.coupling.averaging import Averager, AveragedFields, AveragingParams, constraint_for_domain, transfer
 from fesed.closures import FluidForceConfig, fluid_forces, total_force
 from fesed.closures.dispersion import TurbulentDispersion, advance_fluctuation, lagrangian_time_scale, noise
-from fesed.interpolate import FieldEvaluator, gradient_to_particle_frame, vector_to_particle_frame
-from fesed.interpolate import vorticity as curl
-from fesed.locate import locator_for_domain, make_locator
-from fesed.outside import POLICIES as OUTSIDE_POLICIES
-from fesed.outside import OutsidePolicy
+from fesed.coupling.interpolate import FieldEvaluator, gradient_to_particle_frame, vector_to_particle_frame
+from fesed.coupling.interpolate import vorticity as curl
+from fesed.coupling.locate import locator_for_domain, make_locator
+from fesed.runs.outside import POLICIES as OUTSIDE_POLICIES
+from fesed.runs.outside import OutsidePolicy
 
 PHASES = ("locate", "average", "fluid", "evaluate", "forces", "dem")
 
@@ -132,8 +132,8 @@ class CouplingConfig:
     implicit_drag: bool = False
     #: stochastic turbulent dispersion of the grains by a RANS fluid (fesed.closures.dispersion); None: off
     dispersion: TurbulentDispersion | None = None
-    #: what happens to a mobile grain found outside the fluid mesh (fesed.outside): "error" (the step
-    #: raises fesed.outside.GrainsOutside), "reflect", "freeze" or "remove"
+    #: what happens to a mobile grain found outside the fluid mesh (fesed.runs.outside): "error" (the step
+    #: raises fesed.runs.outside.GrainsOutside), "reflect", "freeze" or "remove"
     outside: str = "error"
 
     def __post_init__(self):
@@ -209,7 +209,7 @@ def _check_slabs(fluid, dem) -> None:
     if cuts is None or fluid.domain.mesh.comm.Get_size() != comm.Get_size():
         raise ValueError("a distributed DEM with the channel needs the channel mesh partitioned in x slabs "
                          "over the DEM's ranks (build it within fesed.fluid.mesh.x_slab_partition, as "
-                         "fesed.coupled_run.build_simulation does)")
+                         "fesed.runs.coupled.build_simulation does)")
     mine = np.asarray(dem.cuts[1:-1], dtype=float)
     tol = 1e-12 * float(cuts[-1] - cuts[0])
     if not np.allclose(mine, np.asarray(cuts[1:-1], dtype=float), rtol=0.0, atol=tol):
@@ -279,12 +279,12 @@ class CoupledSimulation:
         self.fields: AveragedFields | None = None
         self.timings = {p: 0.0 for p in PHASES}
         self.steps = self.n_capped_steps = self.n_outside = 0
-        self.first_capped: dict | None = None  # fesed.stability report of the first eps_s above the cap
+        self.first_capped: dict | None = None  # fesed.runs.stability report of the first eps_s above the cap
         self.capped_volume = 0.0
         self._history = None  # (U_f at the grains, v) of the last step: the added mass's accelerations
         self.implicit_axes: tuple[int, ...] = ()
         self.implicit_drag_exchange = np.zeros((2, 3))  # (fluid, grains) implicit drag forces, last step [N]
-        # grains outside the fluid mesh (fesed.outside); a reflection mirrors across its non-periodic faces
+        # grains outside the fluid mesh (fesed.runs.outside); a reflection mirrors across its non-periodic faces
         self.outside = OutsidePolicy(config.outside, "the fluid", "coupling.outside",
                                      comm=self.comm if self.comm is not None and self.comm.Get_size() > 1
                                      else None)
@@ -344,7 +344,7 @@ class CoupledSimulation:
         self._count(loc)
 
     def _locate_applying_policy(self):
-        """The grains' Location, after the outside policy (fesed.outside) has acted on the mobile grains in
+        """The grains' Location, after the outside policy (fesed.runs.outside) has acted on the mobile grains in
         no cell: at the start of a step they left during the previous one (collective)."""
         loc = self.fluid.locator.locate(_wrapped_positions(self.dem))
         if self.slabs:
@@ -475,7 +475,7 @@ class CoupledSimulation:
         self.n_outside = int(self._sum_over_ranks(int(np.count_nonzero(loc.cells < 0))))
         if self.fields.n_capped:
             if not self.n_capped_steps:
-                from fesed.stability import eps_s_cap
+                from fesed.runs.stability import eps_s_cap
 
                 report = eps_s_cap(self.averager, self.fields).at(self.steps, self.fluid.t)
                 first, message = report.to_dict(), report.message
@@ -531,7 +531,7 @@ class CoupledSimulation:
         if self.comm is not None:  # this rank's part (the DEM has checked the rank count)
             grains = state["ranks"][self.comm.Get_rank()]
             self.diameter, self.rho_s = np.array(grains["diameter"]), np.array(grains["rho_s"])
-        elif len(self.diameter) != self.dem.n:  # grains were removed (fesed.outside): as in __init__
+        elif len(self.diameter) != self.dem.n:  # grains were removed (fesed.runs.outside): as in __init__
             self.diameter = 2.0 * np.ascontiguousarray(self.dem.radius)
             self.rho_s = self.dem.mass / (np.pi / 6.0 * self.diameter**3)
         self.forces = {k: np.array(v) for k, v in grains["forces"].items()}

@@ -2,7 +2,11 @@
 
 ``import fesed`` stays light; the scene layer (and with it the DEM engine ``fesed.dem``) loads on first
 use of ``fesed.Scene``, ``fesed.SceneError`` or ``fesed.load_scene``, e.g.
-``fesed.Scene.from_toml("bed-settle", overrides=["run.t_end=0.01"])``.
+``fesed.Scene.from_toml("bed-settle", overrides=["run.t_end=0.01"])``; the Python API (fesed.api,
+fesed.results) on first use of its names:
+
+    res = fesed.run("bed-settle", out="runs/bed", overrides=["run.t_end=0.01"])   # a RunResult
+    res = fesed.read_run("runs/bed")                                                # the same, later
 """
 
 import os as _os
@@ -26,12 +30,17 @@ try:
 except _metadata.PackageNotFoundError:  # a source tree that is not installed
     __version__ = "0.1.0"
 
-__all__ = ["Scene", "SceneError", "__version__", "load_scene"]
+__all__ = ["RunFolderError", "RunResult", "Scene", "SceneError", "__version__", "load_scene", "read_run",
+           "run"]
+
+_LAZY = {"Scene": "fesed.scene.tables", "SceneError": "fesed.scene.tables", "load_scene": "fesed.scene.tables",
+         "run": "fesed.api", "read_run": "fesed.results", "RunResult": "fesed.results",
+         "RunFolderError": "fesed.results"}
 
 
 def __getattr__(name: str):
-    if name in ("Scene", "SceneError", "load_scene"):
-        from fesed.scene import tables as scene
+    if name in _LAZY:
+        from importlib import import_module
 
-        return getattr(scene, name)
+        return getattr(import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'fesed' has no attribute {name!r}")

@@ -36,7 +36,8 @@ from fesed import __version__
 from fesed.scene.active_terms import active_terms, format_active_terms
 from fesed.runs.checkpoint import (DEFAULT_KEEP, CheckpointError, check_restart, checkpoint_folders, find_restart,
                               preserve_previous_outputs)
-from fesed.runs.dem_only import OutputDirError, run_dem_scene
+from fesed.runs.dem_only import OutputDirError
+from fesed.runs.dispatch import RunFailed, check_outside_policy, run_scene, summary_text
 from fesed.scene.tables import builtin_scenes, load_scene, read_raw, schema_fields
 from fesed.scene.checks import _fluid_dt, derive, derive_fluid, fluid_config
 from fesed.scene.schema import (Interval, SceneError, choices_text, conditional_text, default_text, is_table_array,
@@ -44,7 +45,7 @@ from fesed.scene.schema import (Interval, SceneError, choices_text, conditional_
 from fesed import parallel
 from fesed.runs.control import RunIOError, abort_all
 from fesed.runs.lock import FolderBusyError, FolderLock, folder_entries, lock_folder
-from fesed.output.summary import format_check, format_summary
+from fesed.output.summary import format_check
 
 EXIT_OK, EXIT_INVALID, EXIT_BLOW_UP, EXIT_IO_ERROR, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
 DEFAULT_SCENE = "sheetflow-mini"  # also the default of ./run
@@ -270,7 +271,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.restart is not None:
             prepared = _lock_restart(args, _prepare_restart(args), held)
             scene, out_dir, restart, every, keep, skipped = prepared
-            _check_outside_policy(scene)
+            check_outside_policy(scene)
             if skipped:
                 print(f"fesed: warning: skipped corrupt checkpoint(s): {'; '.join(skipped)}; restarting from "
                       f"the newest intact one, {restart.path} (t = {restart.meta['time']:.6g} s)",
@@ -279,7 +280,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             scene = load_scene(DEFAULT_SCENE if args.scene is None else args.scene, args.overrides)
             every = checkpoint_interval(args.checkpoint_every, scene)
             keep = checkpoint_keep(args.checkpoint_keep, every)
-            _check_outside_policy(scene)
+            check_outside_policy(scene)
 
             def claim():
                 path, held["lock"] = claim_out_dir(scene.name, args.out, args.overwrite)
@@ -331,46 +332,21 @@ def _run_locked(scene, out_dir: Path, restart, every, keep, args: argparse.Names
         print(f"fesed: restarting {scene.name} from {restart.path} (t = {restart.meta['time']:.6g} s, step "
               f"{restart.meta['step']})" + (f"; previous {', '.join(kept)} kept" if kept else ""), flush=True)
     try:
-        if scene.kind == "fluid":
-            return _run_fluid(scene, out_dir, args)
-        if scene.kind == "coupled":
-            return _run_coupled(scene, out_dir, args)
-        return _run_dem(scene, out_dir, args)
-    except RunIOError as e:  # an output could not be written mid-run; summary.json says so where it could
-        print(f"fesed: error: {e}", file=sys.stderr)
-        return EXIT_IO_ERROR
-
-
-def _run_dem(scene, out_dir: Path, args: argparse.Namespace) -> int:
-    """Run a DEM-only scene (fesed.runs.dem_only); exit 3 on a blow-up."""
-    derived = derive(scene)
-    for warning in derived.warnings:
-        print(f"fesed: warning: {warning}", file=sys.stderr)
-    print(
-        f"fesed: {scene.name}: {derived.n_particles} particles, {derived.nsteps} steps of "
-        f"dt = {scene.dem.dt:.4g} s = t_c/{1 / derived.dt_over_tc:.1f}, output in {out_dir}"
-    )
-    try:
-        summary = run_dem_scene(scene, out_dir, progress=not args.no_progress, **args.ck)
+        summary = run_scene(scene, out_dir, progress=not args.no_progress, say=_say, warn=_warn, **args.ck)
     except OutputDirError as e:
         return _error(e)
-    return _exit_status(summary, format_summary(summary))
+    except (RunFailed, RunIOError) as e:  # RunIOError: an output could not be written mid-run; summary.json
+        print(f"fesed: error: {e}", file=sys.stderr)  # says so where it could
+        return EXIT_BLOW_UP if isinstance(e, RunFailed) else EXIT_IO_ERROR
+    return _exit_status(summary, summary_text(summary))
 
 
-def _check_outside_policy(scene) -> None:
-    """SceneError if the scene's outside policy (fesed.runs.outside) cannot run on this many MPI ranks."""
-    from fesed.runs.outside import mpi_problem
+def _say(text: str) -> None:
+    print(text, flush=True)
 
-    comm = parallel.world()
-    ranks = 1 if comm is None else comm.Get_size()
-    if scene.kind == "coupled":
-        problem = mpi_problem(scene.coupling.outside, "coupling.outside", ranks)
-    elif scene.kind == "dem":
-        problem = mpi_problem(scene.dem.outside, "dem.outside", ranks)
-    else:
-        problem = None
-    if problem:
-        raise SceneError(problem)
+
+def _warn(text: str) -> None:
+    print(f"fesed: warning: {text}", file=sys.stderr)
 
 
 def _exit_status(summary: dict, text: str) -> int:
@@ -395,60 +371,6 @@ def _exit_status(summary: dict, text: str) -> int:
         print(f"fesed: interrupted at t = {summary['time_reached']:.6g} s; checkpoint {ck['last']}; continue "
               f"with: {ck['restart_command']}", file=sys.stderr)
     return EXIT_INTERRUPTED if summary["status"] == "interrupted" else EXIT_OK
-
-
-def _run_fluid(scene, out_dir: Path, args: argparse.Namespace) -> int:
-    """Run a fluid-only scene: print the active models, run, summarise; exit 3 on a solver failure."""
-    from fesed.runs.fluid_only import format_fluid_start, format_fluid_summary, run_fluid_scene
-
-    derived = derive_fluid(scene)
-    for warning in derived.warnings:
-        print(f"fesed: warning: {warning}", file=sys.stderr)
-    print(format_fluid_start(scene, derived, out_dir), flush=True)
-    try:
-        summary = run_fluid_scene(scene, out_dir, progress=not args.no_progress, **args.ck)
-    except OutputDirError as e:
-        return _error(e)
-    return _exit_status(summary, format_fluid_summary(summary))
-
-
-def _run_coupled(scene, out_dir: Path, args: argparse.Namespace) -> int:
-    """Run a coupled CFD-DEM scene (fesed.runs.coupled); exit 3 on a blow-up or a solver failure."""
-    from fesed.runs.coupled import format_coupled_summary, run_coupled_scene
-
-    derived = derive(scene)
-    for warning in derived.warnings:
-        print(f"fesed: warning: {warning}", file=sys.stderr)
-    c = scene.coupling
-    dt_f = _fluid_dt(fluid_config(scene.fluid))
-    print(
-        f"fesed: {scene.name}: coupled CFD-DEM ({scene.fluid.mode}), {derived.n_particles} particles, "
-        f"fluid dt = {dt_f:.4g} s with {round(dt_f / scene.dem.dt)} DEM sub-steps of {scene.dem.dt:.4g} s "
-        f"(t_c/{1 / derived.dt_over_tc:.1f}), drag {c.drag}, output in {out_dir}",
-        flush=True,
-    )
-    try:
-        summary = run_coupled_scene(scene, out_dir, progress=not args.no_progress, **args.ck)
-    except OutputDirError as e:
-        return _error(e)
-    except RunIOError:
-        raise
-    except Exception as e:  # the fluid solver or the coupling failed; summary.json records it
-        print(f"fesed: error: coupled run failed: {type(e).__name__}: {e}{_restart_hint(out_dir)}",
-              file=sys.stderr)
-        return EXIT_BLOW_UP
-    return _exit_status(summary, format_coupled_summary(summary))
-
-
-def _restart_hint(out_dir: Path) -> str:
-    """"; <how to go on with a smaller step>" from a failed run's summary.json, or ""."""
-    import json
-
-    try:
-        hint = json.loads((out_dir / "summary.json").read_text()).get("restart")
-    except (OSError, ValueError):
-        return ""
-    return f"; {hint}" if hint else ""
 
 
 def cmd_check(args: argparse.Namespace) -> int:

@@ -239,6 +239,11 @@ class ChannelConfig:
                               "eq. 13 plus a uniform correction every step that keeps the plane-averaged "
                               "top velocity on eq. 12 (a U-tube; fesed.fluid.control; needs the wave)", None,
                               str(FORCING_CONTROLS), "none")
+    mesh: str | None = _p("mesh file of the domain, read with meshio (e.g. meshes/triangle-duct.xdmf; its bounding "
+                          "box must be 0..length x 0..height (x 0..depth); periodic in x, other boundaries "
+                          "no-slip but a flat top; nx, ny, nz only describe it: the bed cell reported is "
+                          "height / ny); None: the built box",
+                          None, None, None)
 
     def __post_init__(self):
         names = ("length", "height") + (("depth",) if self.depth is not None else ())
@@ -265,6 +270,14 @@ class ChannelConfig:
             isinstance(self.forcing, (OscillatoryForcing, SteadyForcing)) or callable(self.forcing)
         ):
             _fail("ChannelConfig", "forcing", self.forcing, "OscillatoryForcing, SteadyForcing, a callable")
+        if self.mesh is not None:
+            from fesed.fluid.mesh_file import mesh_file_problem
+
+            if not isinstance(self.mesh, str) or not self.mesh.strip():
+                raise ValueError(f"ChannelConfig.mesh = {self.mesh!r}: give the path of a mesh file")
+            problem = mesh_file_problem(self.mesh, self.length, self.height, self.depth)
+            if problem:
+                raise ValueError(f"ChannelConfig.mesh = {self.mesh!r}: {problem}")
 
     @property
     def dim(self) -> int:

@@ -167,7 +167,14 @@ def _slab_destinations(vertex_x: np.ndarray, lo: float, h: float, nx: int, colum
 def build_channel(cfg: ChannelConfig, comm: MPI.Comm = MPI.COMM_WORLD) -> FluidDomain:
     """The periodic channel of ``cfg``: box mesh, vertical grading toward the bed, boundary tags;
     collective. Within :func:`x_slab_partition` on several ranks: partitioned in x slabs (module
-    docstring)."""
+    docstring). ``cfg.mesh`` set: the domain read from that file instead (:func:`read_meshio`, periodic
+    in x; fesed.fluid.mesh_file)."""
+    if cfg.mesh is not None:
+        from fesed.fluid.mesh_file import resolve_mesh_path
+
+        domain = read_meshio(resolve_mesh_path(cfg.mesh), comm, periodic=("x",))
+        domain.layer_edges = vertex_layers(domain)
+        return domain
     H = cfg.height
     if cfg.dim == 2:
         lo, hi, n = [0.0, 0.0], [cfg.length, H], [cfg.nx, cfg.ny]
@@ -217,7 +224,7 @@ def _check_slabs(msh, cuts: np.ndarray, comm: MPI.Comm) -> None:
 def tag_box_boundaries(msh, lo: np.ndarray, hi: np.ndarray, periodic=("x",)) -> FluidDomain:
     """Tag the exterior facets of a mesh inside the box [lo, hi] by position; collective.
 
-    Facets on y = lo_y -> ``bed``, y = hi_y -> ``top``, on the faces of the periodic axes -> ``x_min`` ...
+    Facets on y = lo_y -> ``bed``, y = hi_y -> ``top`` (no ``top`` marker if none lies there), on the faces of the periodic axes -> ``x_min`` ...
     ``z_max``; any other exterior facet -> ``wall``.
     """
     tdim = msh.topology.dim
@@ -233,12 +240,31 @@ def tag_box_boundaries(msh, lo: np.ndarray, hi: np.ndarray, periodic=("x",)) -> 
         on = np.abs(mid[:, axis] - value) < tol
         values[on & (values == MARKERS["wall"])] = MARKERS[name]
     markers = {name: MARKERS[name] for name in names}
+    if not msh.comm.allreduce(int(np.any(values == MARKERS["top"])), op=MPI.MAX):
+        del markers["top"]  # a mesh without a flat top (e.g. a duct whose section ends in a corner)
     has_wall = msh.comm.allreduce(int(np.any(values == MARKERS["wall"])), op=MPI.MAX)
     if has_wall:
         markers["wall"] = MARKERS["wall"]
     pairs = tuple(PeriodicPair(ax, f"{ax}_max", f"{ax}_min", float(hi[AXES[ax]] - lo[AXES[ax]]))
                   for ax in periodic)
     return FluidDomain(msh, compat.facet_tags(msh, ext, values), markers, pairs, lo.copy(), hi.copy())
+
+
+def vertex_layers(domain: FluidDomain) -> np.ndarray:
+    """Layer edges [m] for the horizontal averages of a mesh read from a file: its distinct vertex
+    heights, merged upward where a layer would hold no cell midpoint. A mesh built in layers (e.g. an
+    extruded or stacked section) gets its own layers; collective."""
+    msh, comm = domain.mesh, domain.comm
+    tdim = msh.topology.dim
+    ys = np.round(msh.geometry.x[:, 1], 12)
+    edges = np.unique(np.concatenate(comm.allgather(np.unique(ys))))
+    n_owned = compat.num_owned_cells(msh)
+    mid = compat.compute_midpoints(msh, tdim, np.arange(n_owned, dtype=np.int32))[:, 1]
+    counts = np.zeros(len(edges) - 1)
+    comm.Allreduce(np.histogram(mid, bins=edges)[0].astype(float), counts, op=MPI.SUM)
+    keep = np.concatenate([[True], counts > 0])      # drop the top edge of each empty layer ...
+    keep[-1] = True                                  # ... but keep the domain's top
+    return edges[keep]
 
 
 _MESHIO_CELLS = {"tetra": "tetrahedron", "hexahedron": "hexahedron", "triangle": "triangle",

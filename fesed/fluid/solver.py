@@ -80,7 +80,7 @@ class VANSSolver:
                  eps_f=None, particle_flux=None, force=None, drag_coefficient=None):
         if not isinstance(fluid, FluidConfig):
             raise ValueError(f"fluid = {fluid!r}: expected a FluidConfig")
-        check_markers(domain)
+        check_markers(domain, required=("bed",))  # a free-slip top is optional (a duct has none)
         check_periodic(domain)
         self.domain, self.config, self.comm = domain, fluid, domain.comm
         msh, self.dim = domain.mesh, domain.dim
@@ -124,7 +124,7 @@ class VANSSolver:
         d = self.domain
         fdim = d.mesh.topology.dim - 1
         noslip = np.concatenate([d.facets(n) for n in ("bed", "wall") if n in d.markers])
-        top = d.facets("top")
+        top = d.facets("top") if "top" in d.markers else np.empty(0, dtype=np.int32)
         target = V if sub is None else sub
         Vc = target.collapse()[0] if sub is not None else None
         dofs = fem.locate_dofs_topological((target, Vc) if Vc else target, fdim, noslip)

@@ -515,7 +515,7 @@ def format_fluid_check(scene: Scene, d: FluidDerived) -> str:
         geometry = (
             f"{' x '.join(f'{v:.4g}' for v in size)} m, {' x '.join(map(str, d.active['mesh']))} "
             f"{cfg.cell} cells {grading}"
-        )
+        ) if cfg.mesh is None else f"{' x '.join(f'{v:.4g}' for v in size)} m, mesh file {cfg.mesh}"
     else:
         geometry = f"H = {cfg.H:.4g} m, {cfg.n_cells} cells (tanh grading {cfg.grading:g})"
     geometry += f", bed cell {facts['bed_cell_m']:.3g} m"

@@ -1059,7 +1059,7 @@ def active_models(fl: Fluid, cfg: ChannelConfig | ColumnConfig) -> dict:
             "fluid_mode": "channel",
             "solver": "fesed.fluid.VANSChannel",
             "dimension": cfg.dim,
-            "mesh": [cfg.nx, cfg.ny] + ([cfg.nz] if cfg.dim == 3 else []),
+            "mesh": cfg.mesh or [cfg.nx, cfg.ny] + ([cfg.nz] if cfg.dim == 3 else []),  # a file's path
             "cells": cfg.cell,
             "elements": f"{family}{k}-{family}{k - 1} (Taylor-Hood)",
             "closure": "laminar" if sgs == "none" else "LES",
@@ -1068,7 +1068,7 @@ def active_models(fl: Fluid, cfg: ChannelConfig | ColumnConfig) -> dict:
             "time_scheme": "BDF2",
             "convection": f"{sc.convection} ({sc.convection_form})",
             "pressure_model": sc.pressure_model,
-            "periodic_axes": ["x"] if cfg.dim == 2 else ["x", "z"],
+            "periodic_axes": ["x"] if cfg.dim == 2 or cfg.mesh else ["x", "z"],
             "forcing": fl.forcing.kind,
             "start": cfg.start,
         }
@@ -1103,7 +1103,7 @@ def active_models(fl: Fluid, cfg: ChannelConfig | ColumnConfig) -> dict:
 
 def format_active(active: dict) -> str:
     """The active models on one line: "channel (2D, 2 x 32 quadrilateral cells, Q2-Q1, ...); closure ..."."""
-    mesh = " x ".join(map(str, active["mesh"]))
+    mesh = active["mesh"] if isinstance(active["mesh"], str) else " x ".join(map(str, active["mesh"]))
     if active["fluid_mode"] == "channel":
         return (
             f"channel ({active['dimension']}D, {mesh} {active['cells']} cells, "

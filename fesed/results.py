@@ -7,6 +7,7 @@
     res.paths.summary                           # runs/sheetflow-mini/summary.json
     prof = res.profiles()                       # height profiles U_f,x(y, t), eps_s(y, t)
     q = res.transport()                         # sheet flow: q(t) of eq. 14 and the net rate
+    phases = res.phase_profiles()               # sheet flow: the profiles at the wave phases
     grains = res.particles()                    # the last snapshot (meshio reads the .vtu)
     grains = res.particles(t=0.5)               # the snapshot nearest t = 0.5 s
 
@@ -15,6 +16,7 @@ transport and profiles), so a result opened later is the one the run returned. S
 """
 from __future__ import annotations
 
+import csv
 import json
 import math
 import xml.etree.ElementTree as ET
@@ -97,15 +99,22 @@ class PhaseProfiles:
 
 @dataclass(frozen=True)
 class Transport:
-    """Sheet flow: the transport rate of eq. 14 against time.
+    """Sheet flow: the transport rate of eq. 14 against time (transport.csv; the net rates from
+    summary.json).
 
-    ``t`` (n,) [s]; ``q`` (n,) the fluid-flux rate int eps_s U_f,x dy [m^2/s]; ``q_particle`` (n,) the
-    grains' own rate [m^2/s]; ``net_rate`` the mean of q over the whole periods after spin-up [m^2/s]
-    (None until one such period has been simulated); ``period`` [s]."""
+    ``t`` (n,) [s]; ``q`` (n,) the fluid-flux rate int_0^y_s eps_s U_f,x dy [m^2/s]; ``q_particle`` (n,)
+    int_0^y_s eps_s U_s,x dy [m^2/s]; ``q_grains`` (n,) sum V_p u_p,x / A over the mobile grains below
+    y_s [m^2/s]; ``y_s`` (n,) the sheet-flow height above the initial bed top [m]; ``u_top`` (n,) the
+    fluid velocity at the column top [m/s]; ``net_rate``, ``net_rate_particle`` the means of q and
+    q_particle over the whole periods after spin-up [m^2/s] (None until one such period has been
+    simulated); ``period`` [s]."""
 
     t: np.ndarray
     q: np.ndarray
     q_particle: np.ndarray
+    q_grains: np.ndarray
+    y_s: np.ndarray
+    u_top: np.ndarray
     net_rate: float | None
     net_rate_particle: float | None
     period: float
@@ -166,15 +175,23 @@ class RunResult:
                                  periods_averaged=f["periods_averaged"])
 
     def transport(self) -> Transport:
-        """Sheet flow: q(t) and the net transport rate (summary.json's ``transport``)."""
-        tr = self.summary.get("transport")
-        if not tr:
-            raise RunFolderError(f"{self.paths.summary}: no sheet-flow transport (only coupled runs with "
-                                 f"[sheetflow] outputs record q(t))")
+        """Sheet flow: q(t) and the net transport rate (transport.csv and summary.json's ``transport``)."""
+        tr, path = self.summary.get("transport"), self.paths.transport
+        if not tr or path is None:
+            raise RunFolderError(f"{self.paths.run_dir}: no sheet-flow transport (only coupled runs with "
+                                 f"[sheetflow] outputs write transport.csv)")
+        try:
+            with open(path, newline="") as fh:
+                rows = list(csv.DictReader(fh))
+            col = {k: np.array([float(r[k]) for r in rows]) for k in
+                   ("t_s", "q_fluid_m2_s", "q_particle_m2_s", "q_grains_m2_s", "y_s_m", "u_top_m_s")}
+        except (OSError, KeyError, ValueError, TypeError) as e:
+            raise RunFolderError(f"{path}: not a readable transport table ({type(e).__name__}: {e})") \
+                from None
         sheet = self.summary.get("sheetflow") or {}
-        return Transport(t=np.asarray(tr["t"], float), q=np.asarray(tr["q"], float),
-                         q_particle=np.asarray(tr["q_particle"], float), net_rate=tr.get("net_rate"),
-                         net_rate_particle=tr.get("net_rate_particle"),
+        return Transport(t=col["t_s"], q=col["q_fluid_m2_s"], q_particle=col["q_particle_m2_s"],
+                         q_grains=col["q_grains_m2_s"], y_s=col["y_s_m"], u_top=col["u_top_m_s"],
+                         net_rate=tr.get("net_rate"), net_rate_particle=tr.get("net_rate_particle"),
                          period=float(sheet.get("period_s", math.nan)))
 
     def snapshot_times(self) -> list[tuple[float, Path]]:
@@ -225,11 +242,12 @@ def read_run(run_dir: str | Path) -> RunResult:
 
 
 def result_of(run_dir: Path, summary: dict) -> RunResult:
-    """The RunResult of a run folder and its summary dict."""
+    """The RunResult of a run folder and its summary dict (paths made absolute)."""
     try:
         return RunResult(status=summary["status"], kind=summary["kind"], scene_name=summary["scene_name"],
                          t_end=float(summary["time_reached"]), wall_time=float(summary["wall_time_s"]),
-                         summary=MappingProxyType(summary), paths=RunPaths.of(Path(run_dir), summary))
+                         summary=MappingProxyType(summary),
+                         paths=RunPaths.of(Path(run_dir).absolute(), summary))  # valid after a chdir
     except KeyError as e:
         raise RunFolderError(f"{Path(run_dir) / 'summary.json'}: no {e.args[0]!r} entry (not a summary "
                              f"of fesed's)") from None

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -142,3 +143,24 @@ def test_coupled_run_matches_its_summary_and_the_cli(tmp_path):
     assert grain.x.shape == (1, 3) and grain.velocity[0, 1] < 0 and grain.x[0, 1] < 0.015  # settling
     assert {"drag", "fluid_force"} <= set(grain.data)  # a coupled run's snapshots carry the fluid forces
     assert grain.data["drag"][0, 1] > 0  # drag opposes the settling
+
+
+def test_checkpoints_and_verbose_output_as_the_cli(tmp_path, capsys):
+    """checkpoint_every / checkpoint_keep act as --checkpoint-every / --checkpoint-keep; verbose prints
+    what `fesed run` prints (but the folder and the timings)."""
+    res = fesed.run("bed-settle", out=tmp_path / "api", overrides=TINY_BED, checkpoint_every=1e-5,
+                    checkpoint_keep=1, verbose=True)
+    api_out = capsys.readouterr().out
+    kept = sorted(p.name for p in (tmp_path / "api" / "checkpoints").iterdir())
+    assert len(kept) == 1 and res.summary["checkpoints"]["last"].endswith(kept[0])
+    main(["run", "bed-settle", "--out", str(tmp_path / "cli"), "--no-progress", "--checkpoint-every", "1e-5",
+          "--checkpoint-keep", "1"] + [a for o in TINY_BED for a in ("--set", o)])
+    cli_out = capsys.readouterr().out
+
+    def same(text, folder):  # (timings vary: the wall time, and the seconds checkpoints took)
+        return [re.sub(r"[0-9.]+ s in all", "T s in all", line.replace(str(tmp_path / folder), "OUT"))
+                for line in text.splitlines() if "wall" not in line]
+
+    assert same(api_out, "api") == same(cli_out, "cli") and len(same(api_out, "api")) > 5
+    with pytest.raises(fesed.SceneError, match="checkpoint-keep"):
+        fesed.run("bed-settle", out=tmp_path / "x", overrides=TINY_BED, checkpoint_keep=2)

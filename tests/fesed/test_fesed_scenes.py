@@ -44,6 +44,7 @@ ALL_BUILTINS = [
     "sheetflow-mini",
     "stokes-layer",
     "stokes-layer-1dv",
+    "triangle-duct",
     "two-sphere-collision",
 ]
 

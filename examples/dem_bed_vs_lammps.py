@@ -133,7 +133,8 @@ def run_lammps() -> dict | None:
               "dt": DT, "steps": STEPS, "ylo": SLAB[0], "yhi": SLAB[1]}
     Path("bed-lammps").mkdir(exist_ok=True)
     Path("bed-lammps/bed.in").write_text(LAMMPS_INPUT)
-    args = [lmp, "-in", "bed.in", "-log", "none"] + [a for k, v in values.items() for a in ("-var", k, repr(v))]
+    args = [lmp, "-in", "bed.in", "-log", "none"]
+    args += [a for k, v in values.items() for a in ("-var", k, repr(v))]
     out = subprocess.run(args, cwd="bed-lammps", capture_output=True, text=True, check=True).stdout
     found = re.search(r"RESULT phi=(\S+) cn=(\S+) natoms=(\d+)", out)
     assert found and int(found.group(3)) == NX * NY1 * NZ, f"unexpected LAMMPS output:\n{out[-2000:]}"

@@ -33,9 +33,9 @@ except _metadata.PackageNotFoundError:  # a source tree that is not installed
 __all__ = ["RunFolderError", "RunResult", "Scene", "SceneError", "__version__", "load_scene", "read_run",
            "run"]
 
-_LAZY = {"Scene": "fesed.scene.tables", "SceneError": "fesed.scene.tables", "load_scene": "fesed.scene.tables",
-         "run": "fesed.api", "read_run": "fesed.results", "RunResult": "fesed.results",
-         "RunFolderError": "fesed.results"}
+_TABLES, _RESULTS = "fesed.scene.tables", "fesed.results"
+_LAZY = {"Scene": _TABLES, "SceneError": _TABLES, "load_scene": _TABLES, "run": "fesed.api",
+         "read_run": _RESULTS, "RunResult": _RESULTS, "RunFolderError": _RESULTS}
 
 
 def __getattr__(name: str):

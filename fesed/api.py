@@ -47,7 +47,8 @@ def run(scene, out: str | Path | None = None, overrides: Iterable[str] = (), *, 
     from fesed.scene.active_terms import active_terms, format_active_terms
 
     scene = _resolve(scene, overrides)
-    every = cli.checkpoint_interval(None if checkpoint_every is None else repr(float(checkpoint_every)), scene)
+    every = cli.checkpoint_interval(None if checkpoint_every is None else repr(float(checkpoint_every)),
+                                    scene)
     keep = cli.checkpoint_keep(None if checkpoint_keep is None else str(checkpoint_keep), every)
     check_outside_policy(scene)
     say = print if verbose else None

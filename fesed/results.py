@@ -59,7 +59,8 @@ class RunPaths:
             fields = (summary.get("outputs") or {}).get("fields")
         return cls(run_dir=run_dir, summary=run_dir / "summary.json", scene=run_dir / "scene.toml",
                    snapshots=found(snaps.get("pvd")), fields=found(fields and Path(fields).name),
-                   transport=found("transport.csv"), profiles=found("profiles.npz"), report=found("report.md"))
+                   transport=found("transport.csv"), profiles=found("profiles.npz"),
+                   report=found("report.md"))
 
 
 @dataclass(frozen=True)

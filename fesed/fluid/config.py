@@ -239,10 +239,10 @@ class ChannelConfig:
                               "eq. 13 plus a uniform correction every step that keeps the plane-averaged "
                               "top velocity on eq. 12 (a U-tube; fesed.fluid.control; needs the wave)", None,
                               str(FORCING_CONTROLS), "none")
-    mesh: str | None = _p("mesh file of the domain, read with meshio (e.g. meshes/triangle-duct.xdmf; its bounding "
-                          "box must be 0..length x 0..height (x 0..depth); periodic in x, other boundaries "
-                          "no-slip but a flat top; nx, ny, nz only describe it: the bed cell reported is "
-                          "height / ny); None: the built box",
+    mesh: str | None = _p("mesh file of the domain, read with meshio (e.g. meshes/triangle-duct.xdmf; its "
+                          "bounding box must be 0..length x 0..height (x 0..depth); periodic in x, other "
+                          "boundaries no-slip but a flat top; nx, ny, nz only describe it: the bed cell "
+                          "reported is height / ny); None: the built box",
                           None, None, None)
 
     def __post_init__(self):

@@ -224,8 +224,8 @@ def _check_slabs(msh, cuts: np.ndarray, comm: MPI.Comm) -> None:
 def tag_box_boundaries(msh, lo: np.ndarray, hi: np.ndarray, periodic=("x",)) -> FluidDomain:
     """Tag the exterior facets of a mesh inside the box [lo, hi] by position; collective.
 
-    Facets on y = lo_y -> ``bed``, y = hi_y -> ``top`` (no ``top`` marker if none lies there), on the faces of the periodic axes -> ``x_min`` ...
-    ``z_max``; any other exterior facet -> ``wall``.
+    Facets on y = lo_y -> ``bed``, y = hi_y -> ``top`` (no ``top`` marker if none lies there), on the
+    faces of the periodic axes -> ``x_min`` ... ``z_max``; any other exterior facet -> ``wall``.
     """
     tdim = msh.topology.dim
     tol = 1e-9 * float(np.max(hi - lo))

@@ -164,3 +164,19 @@ def test_checkpoints_and_verbose_output_as_the_cli(tmp_path, capsys):
     assert same(api_out, "api") == same(cli_out, "cli") and len(same(api_out, "api")) > 5
     with pytest.raises(fesed.SceneError, match="checkpoint-keep"):
         fesed.run("bed-settle", out=tmp_path / "x", overrides=TINY_BED, checkpoint_keep=2)
+
+
+def test_public_names_load_on_use():
+    """`import fesed` loads none of the API's modules (nor numpy); every name of __all__ resolves."""
+    import subprocess
+    import sys
+
+    code = ("import sys, fesed; print(sorted(m for m in ('numpy', 'fesed.api', 'fesed.results', "
+            "'fesed.scene.tables') if m in sys.modules))")
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True).stdout.strip() == "[]"
+    assert {"run", "read_run", "RunResult", "Scene"} <= set(fesed.__all__)
+    for name in fesed.__all__:
+        assert getattr(fesed, name) is not None
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        fesed.nope

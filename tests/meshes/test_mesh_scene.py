@@ -50,7 +50,8 @@ def test_committed_mesh_is_the_script_output(tmp_path):
 
     import meshio
 
-    spec = importlib.util.spec_from_file_location("make_triangle_duct", REPO / "meshes" / "make_triangle_duct.py")
+    script = REPO / "meshes" / "make_triangle_duct.py"
+    spec = importlib.util.spec_from_file_location("make_triangle_duct", script)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     mod.main(tmp_path)
@@ -59,7 +60,8 @@ def test_committed_mesh_is_the_script_output(tmp_path):
         assert np.array_equal(mine.points, committed.points)
         assert np.array_equal(mine.cells_dict["tetra"], committed.cells_dict["tetra"])
     p, t = committed.points, committed.cells_dict["tetra"]
-    vol = np.einsum("ij,ij->i", np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]]), p[t[:, 3]] - p[t[:, 0]])
+    edges = [p[t[:, k]] - p[t[:, 0]] for k in (1, 2, 3)]
+    vol = np.einsum("ij,ij->i", np.cross(edges[0], edges[1]), edges[2])
     assert np.all(np.abs(vol) > 0)
     assert np.abs(vol).sum() / 6 == pytest.approx(math.sqrt(3) / 4 * A ** 2 * mod.L, rel=1e-12)
 
@@ -89,8 +91,8 @@ def test_mesh_domain_reproduces_the_cubic_at_the_nodes():
     """The domain built from the scene's fluid.channel.mesh (fesed.fluid.mesh.build_channel) and stepped
     to the steady state: the P2 velocity at every dof equals eq. 3-48 to the linear solvers' tolerance
     (1e-6 u_max; measured 1.5e-8 with the scene's Krylov tolerances, 5e-13 with ksp_rtol = 1e-12), far
-    below the 1e-3 u_max the P2 field departs from the cubic between its nodes; no cross-flow, no-slip on the three sides (no free-slip top: the section ends in a
-    corner at y = h)."""
+    below the 1.3e-3 u_max by which the layer means (integrals of the P2 field between the nodes) differ;
+    no cross-flow; no-slip on the three sides (no free-slip top: the section ends in a corner at y = h)."""
     from fesed.fluid.channel import VANSChannel
     from fesed.scene.checks import fluid_config
 

@@ -919,6 +919,9 @@ def _check_fluid(scene: Scene) -> list[str]:
             f'[fluid.{other}] is given but fluid.mode = "{fl.mode}": remove it or set fluid.mode = "{other}"'
         )
     errs += _check_forcing(fl) + _check_petsc_options(fl)
+    if scene.particles is not None and fl.mode == "channel" and fl.channel.mesh is not None:
+        errs.append(f"fluid.channel.mesh = {fl.channel.mesh!r}: a mesh file is a fluid-only domain for now "
+                    f"(the coupling is tested on the built box); remove [particles] or fluid.channel.mesh")
     if errs:
         return errs
     try:

@@ -136,3 +136,19 @@ def test_bad_mesh_file_is_a_scene_error(tmp_path, mesh, expected):
         fesed.run("triangle-duct", out=out, overrides=[f"fluid.channel.mesh = {mesh!r}"])
     assert "fluid.channel.mesh" in str(err.value) and expected in str(err.value)
     assert not out.exists()
+
+
+def test_mesh_file_in_a_coupled_scene_is_refused(tmp_path):
+    """A coupled scene with fluid.channel.mesh: a clear SceneError (the coupling is not tested on mesh
+    files), before anything is written."""
+    text = (REPO / "fesed" / "scene" / "builtin" / "triangle-duct.toml").read_text()
+    text += ("\n[domain]\nlo = [0.0, 0.0, 0.0]\nhi = [0.005, 0.008660254037844386, 0.01]\n"
+             "periodic = [true, false, false]\n[contact]\nkn = 20.0\nrestitution = 0.5\nfriction = 0.4\n"
+             "[dem]\ndt = 1e-6\n[[particles.list]]\nposition = [0.002, 0.004, 0.005]\ndiameter = 2.7e-4\n"
+             "density = 2650.0\n")
+    path = tmp_path / "coupled-duct.toml"
+    path.write_text(text.replace('mesh = "meshes/triangle-duct.xdmf"',
+                                 f'mesh = "{REPO / "meshes" / "triangle-duct.xdmf"}"'))
+    with pytest.raises(fesed.SceneError, match="a mesh file is a fluid-only domain for now"):
+        fesed.run(path, out=tmp_path / "out")
+    assert not (tmp_path / "out").exists()

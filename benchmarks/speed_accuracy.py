@@ -105,7 +105,7 @@ SHEET_T_END, SHEET_T_END_QUICK = 0.5, 0.25  # s: t/T = 0.1 (0.05), the wave acce
 def knob_sets(scene_name: str, quick: bool) -> list[tuple[str, object, list[str]]]:
     """(knob, value, overrides) of the sweep; the first row is the default."""
     from fesed.scene.tables import load_scene
-    from fesed.scene.checks import derive
+    from fesed.scene.dem_derived import derive
 
     scene = load_scene(scene_name)
     dt_dem, dt_f = scene.dem.dt, scene.fluid.column.dt
@@ -415,7 +415,7 @@ def plot(result: dict, path: Path) -> None:
 def finest_sets(case: str) -> tuple[list[str], str]:
     """Overrides of the finest run of a case (every resolution knob at its finest at once) and its label."""
     from fesed.scene.tables import load_scene
-    from fesed.scene.checks import derive
+    from fesed.scene.dem_derived import derive
 
     tc = derive(load_scene(case)).contact_time
     dt_f, cells = {"fluidized-bed": (1e-4, 240), "sheetflow-mini": (3.125e-4, 600)}[case]
@@ -426,7 +426,7 @@ def finest_sets(case: str) -> tuple[list[str], str]:
 
 def describe_default(case: str) -> dict:
     from fesed.scene.tables import load_scene
-    from fesed.scene.checks import derive
+    from fesed.scene.dem_derived import derive
 
     scene = load_scene(case)
     d = scene.particles.bed.diameter if scene.particles.bed is not None else D
@@ -469,7 +469,7 @@ def main(argv=None) -> dict:
                "sheetflow-mini": (lambda sets: run_sheet(sets, sheet_t_end), [])}
     for case in args.cases.split(","):
         from fesed.scene.tables import load_scene
-        from fesed.scene.checks import derive
+        from fesed.scene.dem_derived import derive
 
         runner, outputs = runners[case]
         repeats = 1 if args.quick else SWEEP[case]["repeats"]

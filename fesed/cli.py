@@ -37,8 +37,11 @@ from fesed.scene.active_terms import active_terms, format_active_terms
 from fesed.runs.checkpoint import (DEFAULT_KEEP, CheckpointError, check_restart, checkpoint_folders, find_restart,
                               preserve_previous_outputs)
 from fesed.runs.dem_only import OutputDirError, run_dem_scene
-from fesed.scene.tables import builtin_scenes, load_scene, read_raw, schema_fields
-from fesed.scene.checks import _fluid_dt, derive, derive_fluid, fluid_config
+from fesed.scene.sources import builtin_scenes, read_raw
+from fesed.scene.tables import load_scene, schema_fields
+from fesed.scene.fluid_config import fluid_dt, fluid_config
+from fesed.scene.dem_derived import derive
+from fesed.scene.fluid_derived import derive_fluid
 from fesed.scene.schema import (Interval, SceneError, choices_text, conditional_text, default_text, is_table_array,
                           out_of_range, type_text)
 from fesed import parallel
@@ -188,7 +191,7 @@ def _error(message: object) -> int:
 
 def _run_dt(scene) -> float:
     """The step a run counts (and checkpoints) in: the DEM's, or the fluid's in fluid and coupled runs [s]."""
-    return scene.dem.dt if scene.kind == "dem" else _fluid_dt(fluid_config(scene.fluid))
+    return scene.dem.dt if scene.kind == "dem" else fluid_dt(fluid_config(scene.fluid))
 
 
 def checkpoint_interval(text: str | None, scene) -> float | None:
@@ -420,7 +423,7 @@ def _run_coupled(scene, out_dir: Path, args: argparse.Namespace) -> int:
     for warning in derived.warnings:
         print(f"fesed: warning: {warning}", file=sys.stderr)
     c = scene.coupling
-    dt_f = _fluid_dt(fluid_config(scene.fluid))
+    dt_f = fluid_dt(fluid_config(scene.fluid))
     print(
         f"fesed: {scene.name}: coupled CFD-DEM ({scene.fluid.mode}), {derived.n_particles} particles, "
         f"fluid dt = {dt_f:.4g} s with {round(dt_f / scene.dem.dt)} DEM sub-steps of {scene.dem.dt:.4g} s "
@@ -465,7 +468,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(format_fluid_check(scene, derive_fluid(scene)))
     if scene.kind == "coupled":
         c = scene.coupling
-        n = round(_fluid_dt(fluid_config(scene.fluid)) / scene.dem.dt)
+        n = round(fluid_dt(fluid_config(scene.fluid)) / scene.dem.dt)
         print(
             f"coupling: drag {c.drag}, lift {c.lift}, pressure gradient {c.pressure_gradient}, buoyancy "
             f"{c.buoyancy}, added mass {c.added_mass}; {n} DEM sub-steps per fluid step; averaging "

@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from fesed.scene.tables import Derived, Scene
+from fesed.scene.dem_derived import Derived
+from fesed.scene.tables import Scene
 
 
 def jsonable(obj: Any) -> Any:
@@ -41,7 +42,7 @@ def threads_info(scene: Scene, **used: int) -> dict:
     """The ``threads`` entry of summary.json: the Numba threads each part ran with (a scene's "auto"
     resolved by fesed.scene.checks.resolve_threads), what the scene asked for, and the threads this
     process could start (with where that number came from)."""
-    from fesed.scene.checks import available_threads
+    from fesed.scene.threads import available_threads
 
     n, source = available_threads()
     asked = {"dem": scene.dem.threads if scene.dem is not None else None,
@@ -86,7 +87,7 @@ def format_check(scene: Scene, derived: Derived) -> str:
 
 
 def _threads_text(threads: int | str) -> str:
-    from fesed.scene.checks import resolve_threads
+    from fesed.scene.threads import resolve_threads
 
     return f"{resolve_threads(threads)} thread(s)" + (" (auto)" if threads == "auto" else "")
 

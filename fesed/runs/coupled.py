@@ -62,7 +62,9 @@ from fesed.runs.dem_only import (_timed, blow_up_report, build_dem, find_blow_up
 from fesed.runs.progress import Progress
 from fesed.runs.control import execute
 from fesed.scene.tables import Scene
-from fesed.scene.checks import derive, fluid_config, resolve_threads
+from fesed.scene.dem_derived import derive
+from fesed.scene.fluid_config import fluid_config
+from fesed.scene.threads import resolve_threads
 from fesed.sheetflow.run import SheetFlowRun, is_sheetflow
 from fesed.output.summary import platform_info, threads_info, write_summary
 from fesed.output.vtk import ParticleSeries

@@ -25,7 +25,9 @@ from fesed.runs.outside import STOPPED, GrainsOutside, OutsidePolicy, beyond, op
 from fesed.runs.progress import Progress
 from fesed.runs.control import execute
 from fesed.scene.tables import Scene
-from fesed.scene.checks import contact_time, derive, effective_gravity, resolve_threads
+from fesed.dem.params import contact_time
+from fesed.scene.dem_derived import derive, effective_gravity
+from fesed.scene.threads import resolve_threads
 from fesed.output.summary import platform_info, threads_info, write_summary
 from fesed.output.vtk import ParticleSeries
 

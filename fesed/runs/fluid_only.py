@@ -32,7 +32,7 @@ from fesed.runs.checkpoint import (Checkpointer, Restart, instability_advice, ra
 from fesed.runs.progress import Progress
 from fesed.runs.control import execute
 from fesed.scene.tables import Scene
-from fesed.scene.checks import FluidDerived, derive_fluid, format_active
+from fesed.scene.fluid_derived import FluidDerived, derive_fluid, format_active
 from fesed.output.summary import format_checkpoints, platform_info, write_summary
 
 PLOT_NAME = "profiles.png"

@@ -6,7 +6,7 @@ contact law's parts (rotation and the tangential history only with friction: wit
 walls the engine keeps no history, and rotation has no effect on the motion, torques coming only from
 the tangential force), walls and periodic axes, gravity and buoyancy (reduced gravity or an external
 force in DEM-only scenes, a fluid force in coupled ones); for the fluid its mode and the solver's
-models (:func:`fesed.scene.checks.active_models`); for a coupled scene the fluid forces on the grains
+models (:func:`fesed.scene.fluid_derived.active_models`); for a coupled scene the fluid forces on the grains
 (drag law, lift, pressure gradient, buoyancy, added mass, lubrication), the averaged fields and
 whether drag is semi-implicit. Nothing here imports DOLFINx or compiles a kernel.
 """
@@ -14,7 +14,9 @@ whether drag is semi-implicit. Nothing here imports DOLFINx or compiles a kernel
 from __future__ import annotations
 
 from fesed.scene.tables import Scene
-from fesed.scene.checks import _fluid_dt, active_models, fluid_config, population
+from fesed.scene.dem_derived import population
+from fesed.scene.fluid_config import fluid_config, fluid_dt
+from fesed.scene.fluid_derived import active_models, format_active
 
 AXES = "xyz"
 
@@ -26,7 +28,7 @@ def active_terms(scene: Scene) -> dict:
         cfg = fluid_config(scene.fluid)
         models = active_models(scene.fluid, cfg)
         out.update(models)
-        out["fluid_dt"] = _fluid_dt(cfg)
+        out["fluid_dt"] = fluid_dt(cfg)
         out["turbulence"] = models["closure"] + (f" (SGS {models['sgs_model']})"
                                                  if models.get("sgs_model") not in (None, "none") else "")
     coupled = scene.kind == "coupled"
@@ -86,8 +88,6 @@ def format_active_terms(active: dict) -> str:
     """The start-up block: one line each for the fluid, the grains, the forces and the averaging."""
     lines = ["active terms and models:"]
     if active["fluid"]:
-        from fesed.scene.checks import format_active
-
         lines.append(f"  fluid      {format_active(active)}")
     else:
         lines.append("  fluid      off")

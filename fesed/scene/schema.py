@@ -7,7 +7,8 @@ is passed to :func:`parse` and :func:`apply_overrides`. Parsing collects every p
 dotted key (unknown keys with the nearest valid key, wrong types, missing keys, out-of-range values),
 and raises them together as one :class:`SceneError`.
 
-This module knows nothing of DEM or of any concrete table; those live in :mod:`fesed.scene.tables`.
+This module knows nothing of DEM or of any concrete table; those live in the ``*_tables`` modules of
+:mod:`fesed.scene`, gathered by :class:`fesed.scene.tables.Scene`.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import re
 import sys
 import tomllib
 import types
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import MISSING, dataclass, field
 from typing import Any, Union, get_args, get_origin, get_type_hints
 
@@ -72,6 +73,12 @@ def out_of_range(path: str, value: Any, rng: Interval, units: str | None, why: s
     return f"{path} = {fmt(value)} is outside the allowed range {rng}{units_text(units)}" + (
         f": {why}" if why else ""
     )
+
+
+def did_you_mean(word: str, words: Iterable[str]) -> str:
+    """ "; did you mean 'nearest'?" for a word outside ``words`` (empty when there are none)."""
+    near = difflib.get_close_matches(word, list(words), n=1, cutoff=0.0)
+    return f"; did you mean '{near[0]}'?" if near else ""
 
 
 def not_a_choice(path: str, value: Any, choices: Iterable[Any]) -> str:
@@ -193,7 +200,7 @@ def _hints(cls: type) -> dict:
 
 class IntOrAuto:
     """Type marker of a count that may be left to the machine: a positive integer, or the string "auto"
-    (resolved where the run starts, e.g. :func:`fesed.scene.checks.resolve_threads`). A range applies to
+    (resolved where the run starts, e.g. :func:`fesed.scene.threads.resolve_threads`). A range applies to
     the integer only."""
 
 
@@ -453,6 +460,36 @@ def apply_overrides(root: type, raw: dict, overrides: Iterable[str]) -> dict:
     return raw
 
 
+def set_values(root: type, raw: dict, values: Mapping[str, Any]) -> dict:
+    """A copy of ``raw`` with each ``dotted.key`` set to a Python value (tuples and dataclasses become
+    arrays and tables; ``None`` removes the key), the keys checked against table ``root`` as
+    :func:`apply_overrides` checks them (the same messages, with the key in front)."""
+    raw = copy.deepcopy(raw)
+    errs = []
+    for key, value in values.items():
+        if not isinstance(key, str) or not key.strip():
+            errs.append(f"{key!r}: expected a dotted key, e.g. 'run.t_end'")
+            continue
+        problem = _set_path(root, raw, key.strip(), _UNSET if value is None else to_plain(value))
+        if problem:
+            errs.append(f"{key.strip()}: {problem}")
+    if errs:
+        raise SceneError(errs)
+    return raw
+
+
+_UNSET = object()  # set_values(..., {key: None}): remove the key
+
+
+def _put(node: dict | list, name: str | int, value: Any) -> None:
+    if value is not _UNSET:
+        node[name] = value
+    elif isinstance(node, dict):
+        node.pop(name, None)
+    else:
+        del node[name]
+
+
 def _set_path(root: type, raw: dict, key: str, value: Any) -> str | None:
     """Set ``key`` (e.g. ``walls[0].point``) in ``raw``, walking the schema; returns a problem or None."""
     segments = key.split(".")
@@ -474,11 +511,11 @@ def _set_path(root: type, raw: dict, key: str, value: Any) -> str | None:
                 count = len(entries) if isinstance(entries, list) else 0
                 return f"'{path}' has {count} entries, so [{index}] does not exist"
             if last:
-                entries[int(index)] = value
+                _put(entries, int(index), value)
                 return None
             node, cls, prefix = entries[int(index)], get_args(tp)[0], f"{path}[{index}]"
         elif last:
-            node[name] = value
+            _put(node, name, value)
             return None
         elif dataclasses.is_dataclass(tp):
             node, cls, prefix = node.setdefault(name, {}), tp, path
@@ -507,7 +544,7 @@ def _set_option(node: dict, name: str, tp: Any, path: str, keys: list[str], valu
         path = f"{path}.{key}"
         if i < len(keys) - 1 and not is_options(tp):
             return f"'{path}' is an option value, not a table"
-    node[name] = value
+    _put(node, name, value)
     return None
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 
 from fesed.cli import main
-from fesed.scene.checks import available_threads
+from fesed.scene.threads import available_threads
 
 BED, TWO, SG = "bed-settle", "two-sphere-collision", "settling-grain"
 ONE_D = "stokes-layer-1dv"

@@ -173,7 +173,7 @@ def test_solver_state_lists_every_field_the_solver_holds():
 
     from fesed.fluid import FluidConfig, SGSConfig, VANSSolver
     from fesed.fluid.mesh import build_channel
-    from fesed.scene.checks import fluid_config
+    from fesed.scene.fluid_config import fluid_config
 
     cfg = fluid_config(load_scene("stokes-layer", ["fluid.channel.ny=8", 'fluid.channel.sgs.model="keqn"'])
                        .fluid)

@@ -274,7 +274,7 @@ def test_engine_state_lists_every_array_the_engine_holds():
 
     from fesed.column import ColumnSolver
     from fesed.scene.tables import load_scene as ls
-    from fesed.scene.checks import fluid_config
+    from fesed.scene.fluid_config import fluid_config
 
     solver = ColumnSolver(fluid_config(ls("channel-les").fluid))
     functions = {k for k, v in vars(solver).items() if isinstance(v, fem.Function)}

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from fesed.cli import main
-from fesed.scene.tables import Coupling, load_scene
+from fesed.scene.coupling_tables import Coupling
+from fesed.scene.tables import load_scene
 from coupled_channel_scene import CHANNEL_2D
 
 

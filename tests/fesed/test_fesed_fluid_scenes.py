@@ -12,18 +12,11 @@ from fesed.cli import main
 from fesed.scene.schema import toml_document
 from fesed.column import ColumnConfig
 from fesed.fluid import ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig, SGSConfig, SteadyForcing
-from fesed.scene.tables import (
-    ChannelTable,
-    ColumnTable,
-    Forcing,
-    Scene,
-    SchemeTable,
-    SGSTable,
-    derive_fluid,
-    fluid_config,
-    load_scene,
-    read_raw,
-)
+from fesed.scene.fluid_tables import ChannelTable, ColumnTable, Forcing, SchemeTable, SGSTable
+from fesed.scene.tables import Scene, load_scene
+from fesed.scene.fluid_derived import derive_fluid
+from fesed.scene.fluid_config import fluid_config
+from fesed.scene.sources import read_raw
 
 FLUID_BUILTINS = ["channel-les", "stokes-layer", "stokes-layer-1dv"]
 ONE_D = "stokes-layer-1dv"

@@ -13,7 +13,7 @@ import pytest
 from fesed.runs.checkpoint import latest_checkpoint, read_checkpoint
 from fesed.cli import main
 from fesed.runs.outside import OutsidePolicy, beyond, mpi_problem, open_box
-from fesed.scene.tables import Domain, Wall
+from fesed.scene.dem_tables import Domain, Wall
 
 N = 48
 OPEN_FLOOR = ["walls=[]", "particles.lattice.counts=[4,3,4]", "domain.hi=[0.001188,0.002,0.001188]",

@@ -7,7 +7,8 @@ import pytest
 from fesed_test_scenes import TINY_BED
 
 from fesed.runs.dem_only import build_dem, run_dem_scene
-from fesed.scene.tables import derive, load_scene
+from fesed.scene.dem_derived import derive
+from fesed.scene.tables import load_scene
 
 engine = pytest.importorskip("fesed.dem")
 

@@ -7,27 +7,13 @@ import tomllib
 import pytest
 
 from fesed.cli import main
-from fesed.scene.tables import (
-    Body,
-    Contact,
-    DemSettings,
-    Domain,
-    Lattice,
-    Measure,
-    Output,
-    Particles,
-    ParticleSpec,
-    Run,
-    Scene,
-    SceneError,
-    Wall,
-    apply_overrides,
-    builtin_scenes,
-    contact_time,
-    derive,
-    load_scene,
-    parse_value,
-)
+from fesed.scene.dem_tables import Body, Contact, DemSettings, Domain, Lattice, Particles, ParticleSpec, Wall
+from fesed.scene.run_tables import Measure, Output, Run
+from fesed.scene.tables import Scene, SceneError, apply_overrides, load_scene
+from fesed.scene.sources import builtin_scenes
+from fesed.dem.params import contact_time
+from fesed.scene.dem_derived import derive
+from fesed.scene.schema import parse_value
 
 BUILTINS = ["bed-settle", "two-sphere-collision"]
 # every built-in, in the order `fesed scenes` lists them (fluid ones: test_fesed_fluid_*.py, coupled ones:

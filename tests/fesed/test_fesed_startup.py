@@ -20,7 +20,7 @@ def test_fluid_scene_imports_no_numba_nor_meshio():
     """Loading and checking a fluid-only scene (what `fesed run stokes-layer` does before its solver)
     imports neither Numba (the DEM kernels) nor meshio (particle snapshots)."""
     out = _python("import sys, fesed.cli; from fesed.scene.tables import load_scene; "
-                  "from fesed.scene.checks import derive_fluid; derive_fluid(load_scene('stokes-layer')); "
+                  "from fesed.scene.fluid_derived import derive_fluid; derive_fluid(load_scene('stokes-layer')); "
                   "print(sorted(m for m in ('numba', 'meshio', 'fesed.dem.engine') if m in sys.modules))")
     assert out == "[]"
 

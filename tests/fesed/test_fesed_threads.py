@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from fesed.scene.tables import load_scene
-from fesed.scene.checks import available_threads, resolve_threads
+from fesed.scene.threads import available_threads, resolve_threads
 from fesed.scene.schema import SceneError
 
 REPO = Path(__file__).resolve().parents[2]

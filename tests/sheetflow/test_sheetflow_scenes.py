@@ -9,8 +9,12 @@ import tomllib
 import pytest
 
 from fesed.cli import main
-from fesed.scene.tables import Bed, Scene, SheetFlow, builtin_scenes, load_scene, population, read_raw
-from fesed.scene.checks import scene_contact_time
+from fesed.scene.dem_tables import Bed
+from fesed.scene.tables import Scene, load_scene
+from fesed.scene.sheetflow_tables import SheetFlow
+from fesed.scene.sources import builtin_scenes, read_raw
+from fesed.scene.dem_derived import population
+from fesed.scene.dem_derived import scene_contact_time
 from fesed.sheetflow.bed import ROW, hex_grid, total_count
 
 SCENES = ["sheetflow-case1", "sheetflow-case2", "sheetflow-case1-small", "sheetflow-case2-small",
@@ -178,7 +182,7 @@ def test_sheetflow_outputs_default_on_with_a_bed_and_the_wave_only(tmp_path):
 
 def test_explicit_drag_limit_is_the_relaxation_time():
     from fesed.closures import drag_law
-    from fesed.scene.checks import explicit_drag_limit
+    from fesed.scene.coupling_checks import explicit_drag_limit
 
     d, eps_s = 4.6e-4, 0.6
     K = drag_law("syamlal-obrien")(d, 1e-6, 1 - eps_s, 1000.0, 1e-3)

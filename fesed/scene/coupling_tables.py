@@ -1,0 +1,67 @@
+"""The coupling table of a scene, ``[coupling]``: which fluid forces act on the grains (and their closure
+coefficients), the averaging filter, the inflow and the coupling kernels' threads; it becomes
+``fesed.coupling.loop.CouplingConfig`` with its ``fesed.closures.FluidForceConfig``
+(:func:`fesed.scene.plan.coupling_config`)."""
+
+from __future__ import annotations
+
+from fesed.runs.outside import POLICIES as OUTSIDE_POLICIES
+from fesed.scene.run_tables import OUTSIDE_DOC, THREADS_DOC
+from fesed.scene.schema import AUTO, IntOrAuto, param, scene_table
+
+
+@scene_table
+class Coupling:
+    """CFD-DEM coupling of a scene with both [particles] and [fluid] (fesed.coupling.loop.CouplingConfig).
+
+    One fluid step per n = fluid dt / dem.dt DEM sub-steps (n implied by the two time steps). Gravity is
+    [body].gravity for both phases; buoyancy is a fluid force here (leave body.buoyancy_density at 0).
+    """
+
+    drag: str = param(
+        "drag law: a name in fesed.closures.DRAG_LAWS (syamlal-obrien, di-felice, gidaspow, stokes, or one "
+        'registered with register_drag_law) or "none"',
+        default="syamlal-obrien",
+    )
+    lift: bool = param("Saffman lift (eq. 9)", default=False)
+    pressure_gradient: bool = param("pressure-gradient force -V_p grad p", default=True)
+    buoyancy: bool = param("buoyancy -rho_f V_p g", default=True)
+    added_mass: bool = param("added mass (explicit, C_a = 0.5)", default=False)
+    bandwidth: float | None = param(
+        "averaging bandwidth b (diffusion filter to tau = b^2/4)", "m", default=None, ge=0,
+        derived="6 x largest diameter (SediFoam)",
+    )
+    averaging_steps: int = param("implicit pseudo-time steps of the averaging filter", default=6, ge=1)
+    eps_s_cap: float = param(
+        "upper bound of the averaged solid fraction eps_s (SediFoam: 0.70)", "1", default=0.70, gt=0, le=1
+    )
+    inflow: float = param(
+        "superficial upward mixture velocity q through the permeable bed at y = 0 (1DV column; 0: closed)",
+        "m/s",
+        default=0.0,
+    )
+    threads: IntOrAuto = param(THREADS_DOC.format(what="the locate / average / evaluate kernels"),
+                               default=AUTO, ge=1)
+    implicit_drag: bool = param(
+        "semi-implicit drag: the averaged drag coefficient enters the fluid momentum operator (stable at "
+        "dense packing with large fluid steps; 1DV column)",
+        default=False,
+    )
+    dispersion: bool = param(
+        "stochastic turbulent dispersion: each grain's drag sees a Langevin velocity fluctuation of variance "
+        "2k/3 and time scale C_T k/epsilon from the RANS closure (1DV column; fesed.closures.dispersion)",
+        default=False,
+    )
+    dispersion_time_scale: float = param(
+        "C_T of the dispersion's Lagrangian time scale T_L = C_T k/epsilon", "1", default=0.15, gt=0
+    )
+    dispersion_seed: int = param("seed of the dispersion's reproducible noise", default=0, ge=0)
+    outside: str = param(
+        "what happens to a mobile grain outside the fluid (in no cell of its mesh: the 1DV column below 0 "
+        "or above H; where it would feel no fluid force), checked at the start of every coupling step and "
+        "at the end of the run. " + OUTSIDE_DOC,
+        default="error",
+        choices=OUTSIDE_POLICIES,
+    )
+
+

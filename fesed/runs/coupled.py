@@ -64,7 +64,7 @@ from fesed.runs.control import execute
 from fesed.scene.tables import Scene
 from fesed.scene.dem_derived import derive
 from fesed.scene.fluid_config import fluid_config
-from fesed.scene.threads import resolve_threads
+from fesed.scene.plan import coupling_config
 from fesed.sheetflow.run import SheetFlowRun, is_sheetflow
 from fesed.output.summary import platform_info, threads_info, write_summary
 from fesed.output.vtk import ParticleSeries
@@ -79,30 +79,6 @@ def fluid_force_point_data(n: int, forces: dict) -> dict:
     data = {name: np.asarray(forces.get(name, np.zeros((n, 3))), dtype=np.float64) for name in FORCE_OUTPUT}
     data["fluid_force"] = sum(data.values())
     return data
-
-
-def coupling_config(scene: Scene):
-    """The ``fesed.coupling.loop.CouplingConfig`` of a coupled scene."""
-    from fesed.coupling.averaging import AveragingParams
-    from fesed.closures import FluidForceConfig
-    from fesed.coupling.loop import CouplingConfig
-
-    c = scene.coupling
-    forces = FluidForceConfig(
-        drag=None if c.drag == "none" else c.drag,
-        lift=c.lift,
-        pressure_gradient=c.pressure_gradient,
-        buoyancy=c.buoyancy,
-        added_mass=c.added_mass,
-        gravity=tuple(scene.body.gravity),
-    )
-    from fesed.closures.dispersion import TurbulentDispersion
-
-    avg = AveragingParams(bandwidth=c.bandwidth, steps=c.averaging_steps, cap=c.eps_s_cap)
-    dispersion = (TurbulentDispersion(time_scale=c.dispersion_time_scale, seed=c.dispersion_seed)
-                  if c.dispersion else None)
-    return CouplingConfig(forces=forces, averaging=avg, threads=resolve_threads(c.threads),
-                          implicit_drag=c.implicit_drag, dispersion=dispersion, outside=c.outside)
 
 
 def build_simulation(scene: Scene, particles: dict | None = None, comm=None):

@@ -1,17 +1,30 @@
-"""Scenes: typed tables loaded from TOML (``tables``), the cross-table checks and derived values
-(``checks``), the schema machinery (``schema``), the active-terms listing and the built-in scenes
-(``builtin/*.toml``).
+"""Scenes: typed tables loaded from TOML, checked once, and resolved into each part's configuration.
 
-``Scene``, ``SceneError`` and ``load_scene`` load ``tables`` on first use, so that importing a light
-submodule (``fesed.scene.schema``) stays light.
+- the root table :class:`Scene` and its validating constructors (``tables``: ``load_scene``,
+  ``Scene.replace``), the generic schema machinery (``schema``) and where scenes come from (``sources``,
+  ``builtin/*.toml``);
+- the tables by area: ``run_tables``, ``dem_tables``, ``fluid_tables`` (mirroring the solvers' dataclasses
+  through ``mirror``), ``coupling_tables``, ``sheetflow_tables``; their derived defaults (``defaults``);
+- the cross-table checks by area (``checks`` runs them: ``dem_checks``, ``fluid_checks``,
+  ``coupling_checks``, ``sheetflow_checks``, ``threads``, ``work``);
+- derived values: ``dem_derived``, ``fluid_config`` (the solver's configuration), ``fluid_derived``,
+  ``active_terms``;
+- ``plan``: :func:`resolve` turns a scene into a :class:`ScenePlan`, the typed configuration of each part of
+  a run (DEM, fluid, coupling, sheet flow, output).
+
+The names below load their module on first use, so that importing a light submodule
+(``fesed.scene.schema``) stays light.
 """
 
-__all__ = ["Scene", "SceneError", "load_scene"]
+__all__ = ["Scene", "ScenePlan", "SceneError", "load_scene", "resolve"]
+
+_WHERE = {"Scene": "tables", "SceneError": "schema", "load_scene": "tables", "ScenePlan": "plan",
+          "resolve": "plan"}
 
 
 def __getattr__(name: str):
-    if name in __all__:
-        from fesed.scene import tables
+    if name in _WHERE:
+        import importlib
 
-        return getattr(tables, name)
+        return getattr(importlib.import_module(f"fesed.scene.{_WHERE[name]}"), name)
     raise AttributeError(f"module 'fesed.scene' has no attribute {name!r}")

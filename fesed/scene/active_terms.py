@@ -63,7 +63,7 @@ def active_terms(scene: Scene) -> dict:
             pressure_gradient=c.pressure_gradient,
             buoyancy="fluid force" if c.buoyancy and any(scene.body.gravity) else None,
             added_mass=c.added_mass,
-            lubrication=False,  # FluidForceConfig.lubrication: not a scene key
+            lubrication=c.lubrication,
             implicit_drag=c.implicit_drag,
             dispersion=c.dispersion,
             velocity_gradient_at_particles=c.lift,

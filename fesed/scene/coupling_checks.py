@@ -11,13 +11,14 @@ from fesed.scene.schema import Interval, did_you_mean, fmt, out_of_range
 
 
 def explicit_drag_limit(law: str, d: float, rho_s: float, rho_f: float, mu_f: float,
-                        eps_s: float = 0.6) -> float:
+                        eps_s: float = 0.6, params: dict | None = None) -> float:
     """Largest fluid time step [s] at which explicit drag feedback is stable in a bed of solid fraction
     eps_s: 2 rho_f eps_f / beta, beta = eps_s K / V_p the drag coefficient per unit volume [kg/(m^3 s)]
-    (K of the drag law at creeping slip; section 3 of fesed.coupling.loop)."""
+    (K of the drag law at creeping slip, its constants overridden by ``params``; section 3 of
+    fesed.coupling.loop)."""
     from fesed.closures import drag_law
 
-    K = drag_law(law)(d, 1e-6, 1.0 - eps_s, rho_f, mu_f)
+    K = drag_law(law)(d, 1e-6, 1.0 - eps_s, rho_f, mu_f, drag_law(law).constants(params))
     beta = eps_s * K / (math.pi / 6.0 * d**3)
     return 2.0 * rho_f * (1.0 - eps_s) / beta
 
@@ -33,6 +34,8 @@ def check_coupling(scene) -> list[str]:
             f"coupling.drag = {c.drag!r} is not a drag law{did_you_mean(c.drag, names)} "
             f"(laws: {', '.join(names)})"
         )
+    closure = _check_closure_coefficients(c, DRAG_LAWS)
+    errs += closure
     height = dom.hi[1] - dom.lo[1]
     if c.bandwidth is not None and not c.bandwidth <= height:
         # the filter (eq. 10-11) spreads each grain over ~b: wider than the water depth it leaves a uniform
@@ -103,10 +106,11 @@ def check_coupling(scene) -> list[str]:
                          f"outputs come at fluid steps (fluid.{mode}.dt)")
         )
     bed = scene.particles.bed
-    if bed is not None and c.drag in DRAG_LAWS and not c.implicit_drag:
+    if bed is not None and c.drag in DRAG_LAWS and not c.implicit_drag and not closure:
         rho_f = cfg.rho if mode == "column" else cfg.fluid.rho
         nu = cfg.nu if mode == "column" else cfg.fluid.nu
-        limit = explicit_drag_limit(c.drag, bed.diameter, bed.density, rho_f, rho_f * nu)
+        limit = explicit_drag_limit(c.drag, bed.diameter, bed.density, rho_f, rho_f * nu,
+                                    params=c.drag_params)
         if dt_f > limit:
             errs.append(out_of_range(
                 f"fluid.{mode}.dt", dt_f, Interval(0.0, limit, lo_open=True), "s",
@@ -118,3 +122,25 @@ def check_coupling(scene) -> list[str]:
                                  f"samples come at fluid steps (fluid.{mode}.dt)"))
     return errs
 
+
+def _check_closure_coefficients(c, laws: dict) -> list[str]:
+    """The drag law's constants by the law's own names; the lubrication gaps in order (their lower bounds
+    are the keys' ranges)."""
+    errs = []
+    if c.drag_params and c.drag == "none":
+        errs.append(f"coupling.drag_params = {dict(c.drag_params)}: constants of a drag law, but coupling.drag "
+                    f'is "none"; remove them or choose a law')
+    elif c.drag_params and c.drag in laws:
+        names = [name for name, _ in laws[c.drag].params]
+        for key in c.drag_params:
+            if key not in names:
+                errs.append(f"unknown constant 'coupling.drag_params.{key}'"
+                            f"{did_you_mean(key, names) if names else ''} (constants of the {c.drag} drag "
+                            f"law: {', '.join(names) or 'none'})")
+    if c.lubrication_gap_max <= c.lubrication_gap_min:
+        errs.append(out_of_range(
+            "coupling.lubrication_gap_max", c.lubrication_gap_max,
+            Interval(c.lubrication_gap_min, lo_open=True), "1",
+            f"the lubrication force acts between coupling.lubrication_gap_min = {fmt(c.lubrication_gap_min)} "
+            "and this gap (over d)"))
+    return errs

@@ -9,6 +9,13 @@ from fesed.runs.outside import POLICIES as OUTSIDE_POLICIES
 from fesed.scene.run_tables import OUTSIDE_DOC, THREADS_DOC
 from fesed.scene.schema import AUTO, IntOrAuto, param, scene_table
 
+#: The closure coefficients' defaults: fesed.closures.FluidForceConfig's own (a test holds them equal), so
+#: that a scene that leaves them out builds the forces it built before they were scene keys, bit for bit.
+#: Written out rather than read from FluidForceConfig: importing fesed.closures compiles Numba kernels,
+#: and loading a scene stays light.
+FORCE_DEFAULTS = {"lift_coefficient": 1.6, "added_mass_coefficient": 0.5, "lubrication_gap_min": 1e-4,
+                  "lubrication_gap_max": 0.1}
+
 
 @scene_table
 class Coupling:
@@ -23,10 +30,32 @@ class Coupling:
         'registered with register_drag_law) or "none"',
         default="syamlal-obrien",
     )
+    drag_params: dict[str, float] = param(
+        "overrides of the drag law's constants by name ([coupling.drag_params]; fesed.closures.DragLaw "
+        "params), e.g. c1 = 0.8, d1 = 2.65 for syamlal-obrien (MFiX's tuning: d1 = 1.28 + ln(c1) / "
+        "ln(0.85)), switch = 0.8, blend = 0 for gidaspow; di-felice and stokes have none. The built-in laws' constants are "
+        "dimensionless; unknown names are refused. Empty: the law's own values",
+        "1",
+        default_factory=dict,
+    )
     lift: bool = param("Saffman lift (eq. 9)", default=False)
+    lift_coefficient: float = param("C_l of the Saffman lift (eq. 9)", "1",
+                                    default=FORCE_DEFAULTS["lift_coefficient"], ge=0)
     pressure_gradient: bool = param("pressure-gradient force -V_p grad p", default=True)
     buoyancy: bool = param("buoyancy -rho_f V_p g", default=True)
-    added_mass: bool = param("added mass (explicit, C_a = 0.5)", default=False)
+    added_mass: bool = param("added mass C_a rho_f V_p (DU_f/Dt - a_s), explicit", default=False)
+    added_mass_coefficient: float = param(
+        "C_a of the added mass (0.5: a sphere in potential flow)", "1",
+        default=FORCE_DEFAULTS["added_mass_coefficient"], ge=0)
+    lubrication: bool = param(
+        "particle-wall normal lubrication (Brenner 1961) against the scene's [[walls]]; section 2.3 of the "
+        "paper leaves it out", default=False)
+    lubrication_gap_min: float = param(
+        "gap over d below which the lubrication force is held at its value there", "1",
+        default=FORCE_DEFAULTS["lubrication_gap_min"], gt=0)
+    lubrication_gap_max: float = param(
+        "gap over d beyond which there is no lubrication force (above coupling.lubrication_gap_min)", "1",
+        default=FORCE_DEFAULTS["lubrication_gap_max"], gt=0)
     bandwidth: float | None = param(
         "averaging bandwidth b (diffusion filter to tau = b^2/4)", "m", default=None, ge=0,
         derived="6 x largest diameter (SediFoam)",

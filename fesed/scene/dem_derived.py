@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fesed.dem.params import contact_time, max_steps_fraction  # the engine's t_c, so the scene's dt guard and the engine's agree
+# the engine's t_c, so that the scene's dt guard and the engine's agree
+from fesed.dem.params import contact_time, max_steps_fraction
 from fesed.scene.dem_tables import Domain, Particles
 from fesed.scene.schema import fmt
 

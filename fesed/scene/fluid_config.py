@@ -9,7 +9,8 @@ import re
 from typing import Any
 
 from fesed.column.config import ColumnConfig
-from fesed.fluid.config import ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig, SGSConfig, SteadyForcing
+from fesed.fluid.config import (ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig, SGSConfig,
+                                SteadyForcing)
 from fesed.scene.fluid_tables import Fluid
 from fesed.scene.schema import SceneError
 

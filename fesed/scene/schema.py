@@ -242,6 +242,8 @@ def type_text(tp: Any) -> str:
         return "a table"
     if is_options(tp):
         item = get_args(tp)[1]
+        if item is float:
+            return "a table of numbers"
         return "a table of " + (
             "tables of options" if is_options(item) else "options (string, number or boolean values)"
         )

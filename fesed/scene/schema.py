@@ -5,7 +5,8 @@ A schema is a tree of frozen dataclasses made with :func:`scene_table`, whose fi
 field typed ``tuple[SomeTable, ...]`` is an array of tables (``[[walls]]``). The root class of the tree
 is passed to :func:`parse` and :func:`apply_overrides`. Parsing collects every problem, each naming its
 dotted key (unknown keys with the nearest valid key, wrong types, missing keys, out-of-range values),
-and raises them together as one :class:`SceneError`.
+and raises them together as one :class:`SceneError`. Writing the tables back out is
+:mod:`fesed.scene.toml_writer`'s.
 
 This module knows nothing of DEM or of any concrete table; those live in the ``*_tables`` modules of
 :mod:`fesed.scene`, gathered by :class:`fesed.scene.tables.Scene`.
@@ -26,6 +27,8 @@ import types
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import MISSING, dataclass, field
 from typing import Any, Union, get_args, get_origin, get_type_hints
+
+from fesed.scene.toml_writer import to_plain, toml_value
 
 
 class SceneError(ValueError):
@@ -86,8 +89,8 @@ def not_a_choice(path: str, value: Any, choices: Iterable[Any]) -> str:
     choices = tuple(choices)
     words = [str(c) for c in choices]
     nearest = difflib.get_close_matches(str(value), words, n=1, cutoff=0.0) if isinstance(value, str) else []
-    hint = f"; did you mean {_toml_value(choices[words.index(nearest[0])])}?" if nearest else ""
-    return f"{path} = {_toml_value(value)} is not an allowed value{hint} (allowed: {choices_text(choices)})"
+    hint = f"; did you mean {toml_value(choices[words.index(nearest[0])])}?" if nearest else ""
+    return f"{path} = {toml_value(value)} is not an allowed value{hint} (allowed: {choices_text(choices)})"
 
 
 # ------------------------------------------------------------------------------------------ declaring
@@ -176,7 +179,7 @@ def conditional_text(f: dataclasses.Field) -> str | None:
 
 def choices_text(choices: Iterable[Any]) -> str:
     """Allowed values as they read in messages: "channel", "column"."""
-    return ", ".join(_toml_value(c) for c in choices)
+    return ", ".join(toml_value(c) for c in choices)
 
 
 def default_text(f: dataclasses.Field) -> str:
@@ -185,10 +188,10 @@ def default_text(f: dataclasses.Field) -> str:
         return conditional_text(f)
     if f.default_factory is not MISSING:
         value = f.default_factory()
-        return "the table's defaults" if dataclasses.is_dataclass(value) else _toml_value(value)
+        return "the table's defaults" if dataclasses.is_dataclass(value) else toml_value(value)
     if f.default is None:
         return f.metadata.get("derived") or "not set"
-    return _toml_value(list(f.default) if isinstance(f.default, tuple) else f.default)
+    return toml_value(list(f.default) if isinstance(f.default, tuple) else f.default)
 
 
 # ------------------------------------------------------------------------------------- introspection
@@ -548,57 +551,3 @@ def _set_option(node: dict, name: str, tp: Any, path: str, keys: list[str], valu
             return f"'{path}' is an option value, not a table"
     _put(node, name, value)
     return None
-
-
-# -------------------------------------------------------------------------------------------- writing
-def to_plain(obj: Any) -> Any:
-    """A table as a nested dict of TOML/JSON types (tuples become lists; fields left None are omitted)."""
-    if dataclasses.is_dataclass(obj):
-        return {
-            f.name: to_plain(getattr(obj, f.name))
-            for f in dataclasses.fields(obj)
-            if getattr(obj, f.name) is not None
-        }
-    if isinstance(obj, tuple):
-        return [to_plain(v) for v in obj]
-    if isinstance(obj, dict):
-        return {k: to_plain(v) for k, v in obj.items()}
-    return obj
-
-
-def toml_document(d: dict) -> str:
-    """A nested dict (as from :func:`to_plain`) as a TOML document."""
-    return _toml_table(d, "") + "\n"
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)  # JSON string escapes are valid TOML basic-string escapes
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-
-
-def _toml_key(k: str) -> str:
-    return k if re.fullmatch(r"[A-Za-z0-9_\-]+", k) else json.dumps(k)
-
-
-def _toml_table(d: dict, prefix: str) -> str:
-    def is_tables(v):
-        return isinstance(v, list) and v and all(isinstance(x, dict) for x in v)
-
-    # Plain keys come first (TOML puts them before any sub-table); [] is an empty [[array]], left out.
-    plain = {k: v for k, v in d.items() if not isinstance(v, dict) and not is_tables(v) and v != []}
-    lines = [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in plain.items()]
-    for k, v in d.items():
-        path = _join(prefix, _toml_key(k))
-        if isinstance(v, dict):
-            lines += ["", f"[{path}]", _toml_table(v, path)]
-        elif is_tables(v):
-            for item in v:
-                lines += ["", f"[[{path}]]", _toml_table(item, path)]
-    return "\n".join(lines).replace("\n\n\n", "\n\n")

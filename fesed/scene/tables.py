@@ -58,9 +58,10 @@ from fesed.scene.dem_derived import max_speed
 from fesed.scene.dem_tables import Body, Contact, DemSettings, Domain, Particles, Wall
 from fesed.scene.fluid_tables import Fluid
 from fesed.scene.run_tables import Measure, Output, Run
-from fesed.scene.schema import SceneError, param, scene_table, table, to_plain, toml_document
+from fesed.scene.schema import SceneError, param, scene_table, table
 from fesed.scene.sheetflow_tables import SheetFlow
 from fesed.scene.sources import read_raw
+from fesed.scene.toml_writer import to_plain, toml_document
 
 __all__ = ["Scene", "SceneError", "apply_overrides", "load_scene", "scene_from_dict", "schema_fields"]
 

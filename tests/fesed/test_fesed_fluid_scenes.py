@@ -9,7 +9,7 @@ import tomllib
 import pytest
 
 from fesed.cli import main
-from fesed.scene.schema import toml_document
+from fesed.scene.toml_writer import toml_document
 from fesed.column import ColumnConfig
 from fesed.fluid import ChannelConfig, FluidConfig, OscillatoryForcing, SchemeConfig, SGSConfig, SteadyForcing
 from fesed.scene.fluid_tables import ChannelTable, ColumnTable, Forcing, SchemeTable, SGSTable

@@ -128,8 +128,8 @@ def _check_closure_coefficients(c, laws: dict) -> list[str]:
     are the keys' ranges)."""
     errs = []
     if c.drag_params and c.drag == "none":
-        errs.append(f"coupling.drag_params = {dict(c.drag_params)}: constants of a drag law, but coupling.drag "
-                    f'is "none"; remove them or choose a law')
+        errs.append(f"coupling.drag_params = {dict(c.drag_params)}: constants of a drag law, but "
+                    f'coupling.drag is "none"; remove them or choose a law')
     elif c.drag_params and c.drag in laws:
         names = [name for name, _ in laws[c.drag].params]
         for key in c.drag_params:

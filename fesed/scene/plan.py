@@ -51,7 +51,8 @@ class DemPlan:
     """The DEM part of a run: everything ``fesed.dem.DEM`` (or ``DistributedDEM``) is built from.
 
     particles: the initial particles' table (a lattice, an explicit list or a sheet-flow bed), placed by
-        ``fesed.runs.dem_only.initial_particles`` with ``seed`` (the lattice jitter's, ``run.seed``);
+        ``fesed.runs.dem_only.initial_particles`` with ``seed`` (the lattice jitter's, ``run.seed``); a
+        bed's grains come from ``fesed.sheetflow.bed.build_bed`` with :class:`SheetFlowPlan`'s spec and cache;
     lo, hi [m], periodic: the box; contact: the engine's contact law (kt and wall_friction resolved);
     walls: plane walls (normals normalised); gravity [m/s^2]: the engine's gravity, reduced by buoyancy
     to g (1 - rho_f/rho_s) when every grain has the same density, else g itself with buoyancy as the
@@ -209,9 +210,11 @@ def _sheetflow_plan(scene: Scene) -> SheetFlowPlan:
     from fesed.sheetflow.bed import spec_from_scene
 
     f = scene.fluid.forcing if scene.fluid is not None else None
-    wave = OscillatoryForcing(u1=f.u1, u2=f.u2, period=f.period) if f is not None and f.kind == "wave" else None
-    return SheetFlowPlan(bed=spec_from_scene(scene), cache=scene.particles.bed.cache, recorder=scene.sheetflow,
-                         wave=wave)
+    wave = None
+    if f is not None and f.kind == "wave":
+        wave = OscillatoryForcing(u1=f.u1, u2=f.u2, period=f.period)
+    return SheetFlowPlan(bed=spec_from_scene(scene), cache=scene.particles.bed.cache,
+                         recorder=scene.sheetflow, wave=wave)
 
 
 def resolve(scene: Scene) -> ScenePlan:

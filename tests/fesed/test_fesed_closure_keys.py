@@ -89,8 +89,8 @@ def test_bad_values_are_refused_with_the_key(override, message):
 def test_drag_params_without_a_drag_law_are_refused():
     with pytest.raises(SceneError) as e:
         load_scene("fluidized-bed", ["coupling.drag=none", "coupling.drag_params.c1=0.7"])
-    assert any(err.startswith("coupling.drag_params = {'c1': 0.7}: constants of a drag law, but coupling.drag "
-                              'is "none"') for err in e.value.errors)
+    expected = "coupling.drag_params = {'c1': 0.7}: constants of a drag law, but coupling.drag is \"none\""
+    assert any(err.startswith(expected) for err in e.value.errors)
 
 
 def test_schema_lists_the_keys_with_units_and_range():

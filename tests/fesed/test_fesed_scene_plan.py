@@ -18,7 +18,8 @@ SCENES = list(builtin_scenes())
 
 
 def test_every_builtin_scene_is_listed():
-    assert len(SCENES) >= 12 and {"bed-settle", "fluidized-bed", "sheetflow-case1", "stokes-layer"} <= set(SCENES)
+    assert len(SCENES) >= 12
+    assert {"bed-settle", "fluidized-bed", "sheetflow-case1", "stokes-layer"} <= set(SCENES)
 
 
 def _one_grain(scene) -> dict:
@@ -51,7 +52,8 @@ def test_dem_part_equals_what_build_dem_builds(name, fake_engine):
     assert np.array_equal(part.lo, dem.lo) and np.array_equal(part.hi, dem.hi)
     assert np.array_equal(part.periodic, dem.periodic)
     volume = 4.0 / 3.0 * np.pi * dem.radius**3
-    assert np.array_equal(-part.buoyancy_density * volume[:, None] * np.asarray(scene.body.gravity), dem.f_ext)
+    buoyancy = -part.buoyancy_density * volume[:, None] * np.asarray(scene.body.gravity)
+    assert np.array_equal(buoyancy, dem.f_ext)
     assert (part.skin, part.max_speed, part.predict_velocity, part.reproducible, part.outside) == (
         scene.dem.skin, scene.dem.max_speed, scene.dem.predict_velocity, scene.dem.reproducible,
         scene.dem.outside)
@@ -70,7 +72,8 @@ def test_fluid_output_and_sheetflow_parts(name):
         assert plan.fluid_derived == derive_fluid(scene)
     out = plan.output
     assert (out.every, out.particles, out.fields, out.plots, out.measure) == (
-        scene.run.output_every, scene.output.particles, scene.output.fields, scene.output.plots, scene.measure)
+        scene.run.output_every, scene.output.particles, scene.output.fields, scene.output.plots,
+        scene.measure)
     assert plan.run == scene.run
     if scene.particles is None or scene.particles.bed is None:
         assert plan.sheetflow is None
@@ -113,7 +116,8 @@ def test_coupling_part_equals_the_run_code_before_the_plan(name):
 def test_buoyancy_of_grains_of_several_densities_is_an_external_force(fake_engine):
     # the one path no built-in scene takes: listed grains of two densities in a fluid of density rho_f
     scene = load_scene("two-sphere-collision").replace(
-        {"particles.list[1].density": 3000.0, "body.buoyancy_density": 1000.0, "body.gravity": (0.0, -9.81, 0.0)})
+        {"particles.list[1].density": 3000.0, "body.buoyancy_density": 1000.0,
+         "body.gravity": (0.0, -9.81, 0.0)})
     part, dem = resolve(scene).dem, build_dem(scene, engine=fake_engine)
     assert part.buoyancy_density == 1000.0 and part.gravity == (0.0, -9.81, 0.0)
     assert np.array_equal(part.gravity, dem.gravity)

@@ -30,9 +30,9 @@ def test_replace_resolves_derived_defaults_again():
     derived = scene.replace({"contact.kn": kn, "contact.kt": None})
     assert kept.contact.kt == scene.contact.kt
     assert derived.contact.kt == 2.0 / 7.0 * kn
-    # the derived skin (0.2 d_max) and blow-up bound follow the new step too, as with --set
-    dt = scene.dem.dt / 2
-    assert scene.replace("dem.dt", dt).dem.max_speed == load_scene("bed-settle", [f"dem.dt={dt!r}"]).dem.max_speed
+    # a smaller grain with the skin left to its default: 0.2 d_max of the new grain
+    smaller = scene.replace({"particles.lattice.diameter": 2.5e-4, "dem.skin": None})
+    assert smaller.dem.skin == 0.2 * 2.5e-4 != scene.dem.skin
 
 
 def test_bad_value_is_refused_with_key_value_and_range_as_set_does():
@@ -56,7 +56,8 @@ def test_cross_table_violation_is_caught():
     kn = 100 * scene.contact.kn
     errs = _errors(lambda: scene.replace("contact.kn", kn))
     assert errs == _errors(lambda: load_scene("bed-settle", [f"contact.kn={kn!r}"]))
-    assert len(errs) == 1 and errs[0].startswith(f"dem.dt = {scene.dem.dt:.6g} is outside the allowed range (0, ")
+    assert len(errs) == 1
+    assert errs[0].startswith(f"dem.dt = {scene.dem.dt:.6g} is outside the allowed range (0, ")
     assert "t_c/20" in errs[0]
 
 

@@ -31,7 +31,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from fesed.dem.params import ContactParams, PlaneWall
-from fesed.fluid.config import OscillatoryForcing
+from fesed.column.config import ColumnConfig
+from fesed.fluid.config import ChannelConfig, OscillatoryForcing
 from fesed.scene.active_terms import active_terms
 from fesed.scene.dem_derived import Derived, derive, effective_gravity
 from fesed.scene.dem_tables import Particles, Vec3
@@ -138,7 +139,7 @@ class ScenePlan:
     active: dict
     dem: DemPlan | None = None
     derived: Derived | None = None
-    fluid: Any = None
+    fluid: ChannelConfig | ColumnConfig | None = None
     fluid_derived: FluidDerived | None = None
     coupling: CouplingPlan | None = None
     sheetflow: SheetFlowPlan | None = None

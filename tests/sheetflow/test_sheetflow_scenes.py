@@ -13,8 +13,7 @@ from fesed.scene.dem_tables import Bed
 from fesed.scene.tables import Scene, load_scene
 from fesed.scene.sheetflow_tables import SheetFlow
 from fesed.scene.sources import builtin_scenes, read_raw
-from fesed.scene.dem_derived import population
-from fesed.scene.dem_derived import scene_contact_time
+from fesed.scene.dem_derived import population, scene_contact_time
 from fesed.sheetflow.bed import ROW, hex_grid, total_count
 
 SCENES = ["sheetflow-case1", "sheetflow-case2", "sheetflow-case1-small", "sheetflow-case2-small",

@@ -38,8 +38,11 @@ from fesed.runs.checkpoint import (DEFAULT_KEEP, CheckpointError, check_restart,
                               preserve_previous_outputs)
 from fesed.runs.dem_only import OutputDirError
 from fesed.runs.dispatch import RunFailed, check_outside_policy, run_scene, summary_text
-from fesed.scene.tables import builtin_scenes, load_scene, read_raw, schema_fields
-from fesed.scene.checks import _fluid_dt, derive, derive_fluid, fluid_config
+from fesed.scene.sources import builtin_scenes, read_raw
+from fesed.scene.tables import load_scene, schema_fields
+from fesed.scene.fluid_config import fluid_dt, fluid_config
+from fesed.scene.dem_derived import derive
+from fesed.scene.fluid_derived import derive_fluid
 from fesed.scene.schema import (Interval, SceneError, choices_text, conditional_text, default_text, is_table_array,
                           out_of_range, type_text)
 from fesed import parallel
@@ -189,7 +192,7 @@ def _error(message: object) -> int:
 
 def _run_dt(scene) -> float:
     """The step a run counts (and checkpoints) in: the DEM's, or the fluid's in fluid and coupled runs [s]."""
-    return scene.dem.dt if scene.kind == "dem" else _fluid_dt(fluid_config(scene.fluid))
+    return scene.dem.dt if scene.kind == "dem" else fluid_dt(fluid_config(scene.fluid))
 
 
 def checkpoint_interval(text: str | None, scene) -> float | None:
@@ -387,7 +390,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(format_fluid_check(scene, derive_fluid(scene)))
     if scene.kind == "coupled":
         c = scene.coupling
-        n = round(_fluid_dt(fluid_config(scene.fluid)) / scene.dem.dt)
+        n = round(fluid_dt(fluid_config(scene.fluid)) / scene.dem.dt)
         print(
             f"coupling: drag {c.drag}, lift {c.lift}, pressure gradient {c.pressure_gradient}, buoyancy "
             f"{c.buoyancy}, added mass {c.added_mass}; {n} DEM sub-steps per fluid step; averaging "

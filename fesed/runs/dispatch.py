@@ -16,7 +16,9 @@ from fesed import parallel
 from fesed.runs.checkpoint import DEFAULT_KEEP
 from fesed.runs.control import RunIOError
 from fesed.runs.dem_only import OutputDirError, run_dem_scene
-from fesed.scene.checks import _fluid_dt, derive, derive_fluid, fluid_config
+from fesed.scene.dem_derived import derive
+from fesed.scene.fluid_config import fluid_config, fluid_dt
+from fesed.scene.fluid_derived import derive_fluid
 from fesed.scene.schema import SceneError
 
 Say = Callable[[str], None]
@@ -106,7 +108,7 @@ def _run_coupled(scene, out_dir: Path, progress: bool, ck: dict, say: Say, warn:
     for warning in derived.warnings:
         warn(warning)
     c = scene.coupling
-    dt_f = _fluid_dt(fluid_config(scene.fluid))
+    dt_f = fluid_dt(fluid_config(scene.fluid))
     say(f"fesed: {scene.name}: coupled CFD-DEM ({scene.fluid.mode}), {derived.n_particles} particles, "
         f"fluid dt = {dt_f:.4g} s with {round(dt_f / scene.dem.dt)} DEM sub-steps of {scene.dem.dt:.4g} s "
         f"(t_c/{1 / derived.dt_over_tc:.1f}), drag {c.drag}, output in {out_dir}")

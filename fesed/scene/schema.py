@@ -5,9 +5,11 @@ A schema is a tree of frozen dataclasses made with :func:`scene_table`, whose fi
 field typed ``tuple[SomeTable, ...]`` is an array of tables (``[[walls]]``). The root class of the tree
 is passed to :func:`parse` and :func:`apply_overrides`. Parsing collects every problem, each naming its
 dotted key (unknown keys with the nearest valid key, wrong types, missing keys, out-of-range values),
-and raises them together as one :class:`SceneError`.
+and raises them together as one :class:`SceneError`. Writing the tables back out is
+:mod:`fesed.scene.toml_writer`'s.
 
-This module knows nothing of DEM or of any concrete table; those live in :mod:`fesed.scene.tables`.
+This module knows nothing of DEM or of any concrete table; those live in the ``*_tables`` modules of
+:mod:`fesed.scene`, gathered by :class:`fesed.scene.tables.Scene`.
 """
 
 from __future__ import annotations
@@ -22,9 +24,11 @@ import re
 import sys
 import tomllib
 import types
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import MISSING, dataclass, field
 from typing import Any, Union, get_args, get_origin, get_type_hints
+
+from fesed.scene.toml_writer import to_plain, toml_value
 
 
 class SceneError(ValueError):
@@ -74,13 +78,19 @@ def out_of_range(path: str, value: Any, rng: Interval, units: str | None, why: s
     )
 
 
+def did_you_mean(word: str, words: Iterable[str]) -> str:
+    """ "; did you mean 'nearest'?" for a word outside ``words`` (empty when there are none)."""
+    near = difflib.get_close_matches(word, list(words), n=1, cutoff=0.0)
+    return f"; did you mean '{near[0]}'?" if near else ""
+
+
 def not_a_choice(path: str, value: Any, choices: Iterable[Any]) -> str:
     """The standard message for a value outside a list of choices, naming the nearest one."""
     choices = tuple(choices)
     words = [str(c) for c in choices]
     nearest = difflib.get_close_matches(str(value), words, n=1, cutoff=0.0) if isinstance(value, str) else []
-    hint = f"; did you mean {_toml_value(choices[words.index(nearest[0])])}?" if nearest else ""
-    return f"{path} = {_toml_value(value)} is not an allowed value{hint} (allowed: {choices_text(choices)})"
+    hint = f"; did you mean {toml_value(choices[words.index(nearest[0])])}?" if nearest else ""
+    return f"{path} = {toml_value(value)} is not an allowed value{hint} (allowed: {choices_text(choices)})"
 
 
 # ------------------------------------------------------------------------------------------ declaring
@@ -169,7 +179,7 @@ def conditional_text(f: dataclasses.Field) -> str | None:
 
 def choices_text(choices: Iterable[Any]) -> str:
     """Allowed values as they read in messages: "channel", "column"."""
-    return ", ".join(_toml_value(c) for c in choices)
+    return ", ".join(toml_value(c) for c in choices)
 
 
 def default_text(f: dataclasses.Field) -> str:
@@ -178,10 +188,10 @@ def default_text(f: dataclasses.Field) -> str:
         return conditional_text(f)
     if f.default_factory is not MISSING:
         value = f.default_factory()
-        return "the table's defaults" if dataclasses.is_dataclass(value) else _toml_value(value)
+        return "the table's defaults" if dataclasses.is_dataclass(value) else toml_value(value)
     if f.default is None:
         return f.metadata.get("derived") or "not set"
-    return _toml_value(list(f.default) if isinstance(f.default, tuple) else f.default)
+    return toml_value(list(f.default) if isinstance(f.default, tuple) else f.default)
 
 
 # ------------------------------------------------------------------------------------- introspection
@@ -193,7 +203,7 @@ def _hints(cls: type) -> dict:
 
 class IntOrAuto:
     """Type marker of a count that may be left to the machine: a positive integer, or the string "auto"
-    (resolved where the run starts, e.g. :func:`fesed.scene.checks.resolve_threads`). A range applies to
+    (resolved where the run starts, e.g. :func:`fesed.scene.threads.resolve_threads`). A range applies to
     the integer only."""
 
 
@@ -235,6 +245,8 @@ def type_text(tp: Any) -> str:
         return "a table"
     if is_options(tp):
         item = get_args(tp)[1]
+        if item is float:
+            return "a table of numbers"
         return "a table of " + (
             "tables of options" if is_options(item) else "options (string, number or boolean values)"
         )
@@ -453,6 +465,36 @@ def apply_overrides(root: type, raw: dict, overrides: Iterable[str]) -> dict:
     return raw
 
 
+def set_values(root: type, raw: dict, values: Mapping[str, Any]) -> dict:
+    """A copy of ``raw`` with each ``dotted.key`` set to a Python value (tuples and dataclasses become
+    arrays and tables; ``None`` removes the key), the keys checked against table ``root`` as
+    :func:`apply_overrides` checks them (the same messages, with the key in front)."""
+    raw = copy.deepcopy(raw)
+    errs = []
+    for key, value in values.items():
+        if not isinstance(key, str) or not key.strip():
+            errs.append(f"{key!r}: expected a dotted key, e.g. 'run.t_end'")
+            continue
+        problem = _set_path(root, raw, key.strip(), _UNSET if value is None else to_plain(value))
+        if problem:
+            errs.append(f"{key.strip()}: {problem}")
+    if errs:
+        raise SceneError(errs)
+    return raw
+
+
+_UNSET = object()  # set_values(..., {key: None}): remove the key
+
+
+def _put(node: dict | list, name: str | int, value: Any) -> None:
+    if value is not _UNSET:
+        node[name] = value
+    elif isinstance(node, dict):
+        node.pop(name, None)
+    else:
+        del node[name]
+
+
 def _set_path(root: type, raw: dict, key: str, value: Any) -> str | None:
     """Set ``key`` (e.g. ``walls[0].point``) in ``raw``, walking the schema; returns a problem or None."""
     segments = key.split(".")
@@ -474,11 +516,11 @@ def _set_path(root: type, raw: dict, key: str, value: Any) -> str | None:
                 count = len(entries) if isinstance(entries, list) else 0
                 return f"'{path}' has {count} entries, so [{index}] does not exist"
             if last:
-                entries[int(index)] = value
+                _put(entries, int(index), value)
                 return None
             node, cls, prefix = entries[int(index)], get_args(tp)[0], f"{path}[{index}]"
         elif last:
-            node[name] = value
+            _put(node, name, value)
             return None
         elif dataclasses.is_dataclass(tp):
             node, cls, prefix = node.setdefault(name, {}), tp, path
@@ -507,59 +549,5 @@ def _set_option(node: dict, name: str, tp: Any, path: str, keys: list[str], valu
         path = f"{path}.{key}"
         if i < len(keys) - 1 and not is_options(tp):
             return f"'{path}' is an option value, not a table"
-    node[name] = value
+    _put(node, name, value)
     return None
-
-
-# -------------------------------------------------------------------------------------------- writing
-def to_plain(obj: Any) -> Any:
-    """A table as a nested dict of TOML/JSON types (tuples become lists; fields left None are omitted)."""
-    if dataclasses.is_dataclass(obj):
-        return {
-            f.name: to_plain(getattr(obj, f.name))
-            for f in dataclasses.fields(obj)
-            if getattr(obj, f.name) is not None
-        }
-    if isinstance(obj, tuple):
-        return [to_plain(v) for v in obj]
-    if isinstance(obj, dict):
-        return {k: to_plain(v) for k, v in obj.items()}
-    return obj
-
-
-def toml_document(d: dict) -> str:
-    """A nested dict (as from :func:`to_plain`) as a TOML document."""
-    return _toml_table(d, "") + "\n"
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)  # JSON string escapes are valid TOML basic-string escapes
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-
-
-def _toml_key(k: str) -> str:
-    return k if re.fullmatch(r"[A-Za-z0-9_\-]+", k) else json.dumps(k)
-
-
-def _toml_table(d: dict, prefix: str) -> str:
-    def is_tables(v):
-        return isinstance(v, list) and v and all(isinstance(x, dict) for x in v)
-
-    # Plain keys come first (TOML puts them before any sub-table); [] is an empty [[array]], left out.
-    plain = {k: v for k, v in d.items() if not isinstance(v, dict) and not is_tables(v) and v != []}
-    lines = [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in plain.items()]
-    for k, v in d.items():
-        path = _join(prefix, _toml_key(k))
-        if isinstance(v, dict):
-            lines += ["", f"[{path}]", _toml_table(v, path)]
-        elif is_tables(v):
-            for item in v:
-                lines += ["", f"[[{path}]]", _toml_table(item, path)]
-    return "\n".join(lines).replace("\n\n\n", "\n\n")

@@ -94,7 +94,7 @@ def test_mesh_domain_reproduces_the_cubic_at_the_nodes():
     below the 1.3e-3 u_max by which the layer means (integrals of the P2 field between the nodes) differ;
     no cross-flow; no-slip on the three sides (no free-slip top: the section ends in a corner at y = h)."""
     from fesed.fluid.channel import VANSChannel
-    from fesed.scene.checks import fluid_config
+    from fesed.scene.fluid_config import fluid_config
 
     scene = fesed.load_scene("triangle-duct", ["fluid.channel.dt=50.0"])
     cfg = fluid_config(scene.fluid)

@@ -12,9 +12,9 @@ Weak form, for all v in V_0 (v = 0 at the bed)::
 
     int( D_t(eps u) v + eps (nu + nu_t) u' v' + eps G v - F_fp v / rho ) dy = 0,   G = (1/rho) dp/dx
 
-Time: D_t is the BDF operator of ``bdf``, a0 x - a1 x_n + a2 x_nm1 over dt, with (a0, a1, a2) = (1, 1, 0)
-(BDF1, for a start without history) or (3/2, 2, 1/2) (BDF2). The coefficients are UFL constants, so one
-compiled form serves both.
+Time: D_t is the BDF operator of fesed.forms.time, (a0 x + a1 x_n + a2 x_nm1) / dt, with (a0, a1, a2) =
+(1, -1, 0) (BDF1, for a start without history) or (3/2, -2, 1/2) (BDF2). The coefficients are UFL constants,
+so one compiled form serves both.
 
 Semi-implicit drag (optional, ``drag=(beta, beta_U_s)``): the drag part of F_fp is taken out of the explicit
 force and put in the operator as ``+ (beta u - beta_U_s) v / rho``, beta = sum K_p w_p / V the averaged drag
@@ -25,14 +25,8 @@ from __future__ import annotations
 
 import ufl
 
-BDF1 = (1.0, 1.0, 0.0)
-BDF2 = (1.5, 2.0, 0.5)
+from fesed.forms.time import bdf_derivative
 
-
-def bdf(coeffs, x, x_n, x_nm1, dt):
-    """(a0 x - a1 x_n + a2 x_nm1) / dt: the BDF time derivative with coefficients (a0, a1, a2)."""
-    a0, a1, a2 = coeffs
-    return (a0 * x - a1 * x_n + a2 * x_nm1) / dt
 
 
 def momentum_residual(u, v, hist, eps, nu, nu_t, dpdx_over_rho, f_fp, rho, dt, coeffs, drag=None):
@@ -45,12 +39,12 @@ def momentum_residual(u, v, hist, eps, nu, nu_t, dpdx_over_rho, f_fp, rho, dt, c
         nu: kinematic viscosity [m^2/s]; nu_t: eddy viscosity (UFL expression, may depend on u) [m^2/s].
         dpdx_over_rho: G = (1/rho) dp/dx at the new level [m/s^2].
         f_fp: fluid-particle force density, x component [N/m^3]; rho: fluid density [kg/m^3].
-        dt: time step [s]; coeffs: BDF coefficients (a0, a1, a2).
+        dt: time step [s]; coeffs: BDF coefficients (a0, a1, a2) (fesed.forms.time).
         drag: None, or (beta [kg/(m^3 s)], beta U_s [kg/(m^2 s^2)]) for the implicit drag term.
     """
     u_n, u_nm1 = hist
     e, e_n, e_nm1 = eps
-    r = (bdf(coeffs, e * u, e_n * u_n, e_nm1 * u_nm1, dt) * v
+    r = (bdf_derivative(coeffs, e * u, e_n * u_n, e_nm1 * u_nm1, dt) * v
          + e * (nu + nu_t) * u.dx(0) * v.dx(0)
          + e * dpdx_over_rho * v
          - f_fp / rho * v)

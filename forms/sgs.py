@@ -29,6 +29,8 @@ from typing import Any
 import ufl
 from ufl import Identity, grad, inner, max_value, sqrt, sym, tr
 
+from fesed.forms.time import bdf_derivative
+
 Expr = Any
 
 
@@ -79,10 +81,8 @@ def k_equation(k: Expr, w: Expr, *, k_n: Expr, k_nm1: Expr, u: Expr, u_prod: Exp
     ``u`` advects k (the new velocity), ``u_prod`` enters the production, ``nu_sgs`` and the dissipation
     rate sqrt(k_n) / Delta are lagged; ``eps`` = (eps_f^{n+1}, eps_f^n, eps_f^{n-1}) or None (eps_f = 1).
     """
-    a0, a1, a2 = bdf
     e0, e1, e2 = eps if eps is not None else (None, None, None)
-    ddt = (a0 * _times(e0, k) + a1 * _times(e1, k_n) + a2 * _times(e2, k_nm1)) / dt
-    F = ddt * w * dx
+    F = bdf_derivative(bdf, _times(e0, k), _times(e1, k_n), _times(e2, k_nm1), dt) * w * dx
     F += ufl.div(_times(e0, u) * k) * w * dx
     F += _times(e0, nu + nu_sgs) * inner(grad(k), grad(w)) * dx
     F += _times(e0, Ce * sqrt(max_value(k_n, 0.0)) / delta) * k * w * dx

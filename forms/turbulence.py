@@ -72,7 +72,7 @@ from dataclasses import dataclass
 
 import ufl
 
-from fesed.forms.column import bdf
+from fesed.forms.time import bdf_derivative as bdf
 
 
 @dataclass(frozen=True)
@@ -169,7 +169,7 @@ def k_omega_residuals(k, W, phi, psi, dudy, hist, eps, nu, dt, coeffs, c: Wilcox
         hist: ((k_n, W_n), (k_nm1, W_nm1)), the two previous levels.
         eps: (eps_f, eps_f_n, eps_f_nm1), fluid fraction at the new and previous levels [-].
         nu: kinematic viscosity [m^2/s].
-        dt: time step [s]; coeffs: BDF coefficients (a0, a1, a2), see fesed.forms.column.bdf.
+        dt: time step [s]; coeffs: BDF coefficients (a0, a1, a2), see fesed.forms.time.
         c: coefficients (Wilcox2006 or WILCOX2006_LOW_RE).
         switch_state: (k_s, W_s) at which the cross-diffusion switch sigma_d (a jump in the residual) is
             evaluated, e.g. the previous time level so that Newton sees a smooth residual; None: (k, W).
@@ -254,7 +254,7 @@ def spalart_allmaras_residual(nt, phi, dudy, hist, eps, nu, dt, coeffs, d,
         dudy: du/dy at the new time level [1/s].
         hist: (nt_n, nt_nm1), the two previous levels.
         eps: (eps_f, eps_f_n, eps_f_nm1), fluid fraction at the new and previous levels [-].
-        nu: kinematic viscosity [m^2/s]; dt: time step [s]; coeffs: BDF coefficients (fesed.forms.column.bdf).
+        nu: kinematic viscosity [m^2/s]; dt: time step [s]; coeffs: BDF coefficients (fesed.forms.time).
         d: wall distance [m] (UFL, > 0 at the quadrature points).
     Returns:
         R_nt, a UFL form.

@@ -52,6 +52,8 @@ from typing import Any
 import ufl
 from ufl import div, grad, inner, outer, sym
 
+from fesed.forms.time import bdf_derivative
+
 Expr = Any  # a UFL expression (Function, Constant, SpatialCoordinate algebra, ...)
 
 
@@ -64,7 +66,8 @@ class VANSCoefficients:
     nu: kinematic viscosity [m^2/s].
     rho: fluid density rho_f [kg/m^3].
     dt: time step [s].
-    bdf: (a0, a1, a2), d(phi)/dt ~ (a0 phi^{n+1} + a1 phi^n + a2 phi^{n-1}) / dt [1].
+    bdf: (a0, a1, a2), d(phi)/dt ~ (a0 phi^{n+1} + a1 phi^n + a2 phi^{n-1}) / dt [1]
+        (fesed.forms.time.bdf_coefficients).
     eps: (eps_f^{n+1}, eps_f^n, eps_f^{n-1}) fluid fraction [1], or None (eps_f = 1, terms absent).
     particle_flux: eps_s U_s at t^{n+1} [m/s], or None.
     force: F_fp / rho_f, fluid-particle force per unit volume over rho_f [m/s^2], or None.
@@ -129,10 +132,10 @@ def stress(u: Expr, c: VANSCoefficients) -> Expr:
 
 def time_derivative(u: Expr, v: Expr, u_n: Expr, u_nm1: Expr, c: VANSCoefficients) -> ufl.Form:
     """BDF approximation of int d(eps_f u)/dt . v."""
-    a0, a1, a2 = c.bdf
     eps = c.eps if c.eps is not None else (None, None, None)
-    ddt = a0 * _times_eps(eps[0], u) + a1 * _times_eps(eps[1], u_n) + a2 * _times_eps(eps[2], u_nm1)
-    return inner(ddt / c.dt, v) * c.dx
+    ddt = bdf_derivative(c.bdf, _times_eps(eps[0], u), _times_eps(eps[1], u_n), _times_eps(eps[2], u_nm1),
+                         c.dt)
+    return inner(ddt, v) * c.dx
 
 
 def convection(u: Expr, v: Expr, u_adv: Expr, c: VANSCoefficients, form: str = "skew") -> ufl.Form:

@@ -45,7 +45,8 @@ from fesed.column.mesh import BED, TOP, first_cell_height, graded_interval
 from fesed.column.mixing import bed_integral_mixing_length
 from fesed.column.reference import free_stream, reichardt_u_plus, stokes_layer
 from fesed.column.subsolve import LinearSubSolve, NewtonSubSolve, SubSolveError
-from fesed.forms.column import BDF1, BDF2, momentum_residual, point_value, wall_shear_rate
+from fesed.forms.column import momentum_residual, point_value, wall_shear_rate
+from fesed.forms.time import bdf_coefficients, bdf_derivative
 from fesed.forms.turbulence import (SPALART_ALLMARAS, WILCOX2006, WILCOX2006_LOW_RE, eddy_viscosity_k_omega,
                                     eddy_viscosity_mixing_length, eddy_viscosity_spalart_allmaras,
                                     k_omega_residuals, spalart_allmaras_residual, van_driest_mixing_length)
@@ -145,7 +146,7 @@ class ColumnSolver:
         c = lambda v: fem.Constant(self.mesh, PETSc.ScalarType(v))  # noqa: E731
         self._dt, self._G, self._u_tau = c(self.dt), c(0.0), c(0.0)
         self._nu, self._rho = c(self.config.nu), c(self.config.rho)  # constants: one compiled form for all
-        self._coeffs = (c(1.0), c(1.0), c(0.0))
+        self._coeffs = tuple(c(a) for a in bdf_coefficients(1))
         self._G_c = 0.0  # free-stream control: the correction of (1/rho) dp/dx [m/s^2] (last step's)
         self.control_solves = 0  # extra sub-solves the control took
         self._levels = 0
@@ -418,9 +419,8 @@ class ColumnSolver:
         cfg, t, dt = self.config, self.t, self.dt
         if cfg.period is None:
             return self._dpdx_over_rho(t + dt)
-        a0, a1, a2 = coeffs
         uinf = lambda s: float(free_stream(s, cfg.u1, cfg.u2, cfg.period))  # noqa: E731
-        return -(a0 * uinf(t + dt) - a1 * uinf(t) + a2 * uinf(t - dt)) / dt
+        return -bdf_derivative(coeffs, uinf(t + dt), uinf(t), uinf(t - dt), dt)
 
     def _wall_values(self):
         cfg = self.config
@@ -462,7 +462,7 @@ class ColumnSolver:
         if self.step_count == 0:  # the state at t0 is taken with the eps_f set before the first step
             self._eps_n.x.array[:] = self.eps_f.x.array
             self._eps_nm1.x.array[:] = self.eps_f.x.array
-        coeffs = BDF2 if self._levels >= 2 else BDF1
+        coeffs = bdf_coefficients(2 if self._levels >= 2 else 1)
         for const, a in zip(self._coeffs, coeffs):
             const.value = a
         G_wave = self._forcing(coeffs)

@@ -20,6 +20,7 @@ from dolfinx import fem
 from mpi4py import MPI
 
 from fesed.fluid.config import OscillatoryForcing
+from fesed.forms.time import bdf_coefficients
 
 
 class FreeStreamControl:
@@ -38,7 +39,7 @@ class FreeStreamControl:
         self.correction = 0.0   # f_c of the current step [m/s^2]
         self._d = None           # deviations [d^n, d^{n-1}] at the start of the step [m/s]
         self._rest = 0.0         # r of the last step [m/s^2]
-        self._coeffs = (1.0, -1.0, 0.0)
+        self._coeffs = bdf_coefficients(1)
 
     def __call__(self, t: float) -> float:
         return self.forcing.f_x(t) + self.correction

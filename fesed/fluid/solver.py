@@ -38,6 +38,7 @@ from fesed.fluid.periodic import check_markers, check_periodic, periodic_constra
 from fesed.fluid.schemes import CoupledScheme, IPCSScheme
 from fesed.forms import sgs as sgs_forms
 from fesed.forms import vans
+from fesed.forms.time import bdf_coefficients
 
 __all__ = ["FluidSolveError", "VANSSolver"]
 
@@ -164,7 +165,7 @@ class VANSSolver:
         self._nu = fem.Constant(msh, PETSc.ScalarType(cfg.nu))
         self._rho = fem.Constant(msh, PETSc.ScalarType(cfg.rho))
         self._dt = fem.Constant(msh, PETSc.ScalarType(cfg.dt))
-        self._bdf = tuple(fem.Constant(msh, PETSc.ScalarType(c)) for c in (1.0, -1.0, 0.0))
+        self._bdf = tuple(fem.Constant(msh, PETSc.ScalarType(c)) for c in bdf_coefficients(1))
         self._ext = fem.Constant(msh, PETSc.ScalarType(0.0))
         self.u_adv = self.u_n + self._ext * (self.u_n - self.u_nm1)
         self._body_force = body_force
@@ -357,7 +358,7 @@ class VANSSolver:
     def _prepare(self, t_new: float) -> None:
         """BDF weights of this step, body force at t_new, which matrix coefficients changed."""
         order = self._order_next
-        coeffs = (1.5, -2.0, 0.5) if order == 2 else (1.0, -1.0, 0.0)
+        coeffs = bdf_coefficients(order)
         self._changed["bdf"] = any(abs(c.value - v) > 0 for c, v in zip(self._bdf, coeffs))
         for c, v in zip(self._bdf, coeffs):
             c.value = v

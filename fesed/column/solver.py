@@ -44,7 +44,8 @@ from fesed.column.config import ColumnConfig
 from fesed.column.mesh import BED, TOP, first_cell_height, graded_interval
 from fesed.column.mixing import bed_integral_mixing_length
 from fesed.column.reference import free_stream, reichardt_u_plus, stokes_layer
-from fesed.column.subsolve import LinearSubSolve, NewtonSubSolve, SubSolveError
+from fesed.column.subsolve import NewtonSubSolve
+from fesed.fluid.linear import LinearSubSolve, SubSolveError
 from fesed.forms.column import momentum_residual, point_value, wall_shear_rate
 from fesed.forms.time import bdf_coefficients, bdf_derivative
 from fesed.forms.turbulence import (SPALART_ALLMARAS, WILCOX2006, WILCOX2006_LOW_RE, eddy_viscosity_k_omega,
@@ -240,8 +241,8 @@ class ColumnSolver:
             self.bcs = [fem.dirichletbc(zero, fem.locate_dofs_topological(self.V, 0, bed), self.V)]
         u_ref = self.velocity_scale
         if cfg.closure == "laminar":
-            self._sub = LinearSubSolve(self._F, self._J, self.w, self.bcs, "fesed_column_momentum_",
-                                       self.comm, cfg.petsc_options, field="u")
+            self._sub = LinearSubSolve.for_residual(self._F, self._J, self.w, self.bcs, "fesed_column_momentum_",
+                                                    self.comm, options=cfg.petsc_options, field="u")
         elif cfg.closure == "mixing-length":
             self._sub = NewtonSubSolve(self._F, self._J, self.w, self.bcs, "fesed_column_momentum_",
                                        self.comm, [("u", self._dofs["u"], 1e-6 * u_ref)], cfg.petsc_options)
@@ -378,7 +379,7 @@ class ColumnSolver:
         out.update(t=self.t, step_count=self.step_count, levels=self._levels, dt=self.dt,
                    forcing_correction=self._G_c, control_solves=self.control_solves,
                    u_tau_hist=list(self._u_tau_hist), timings=dict(self.timings),
-                   iterations=self._sub.iterations, retries=getattr(self._sub, "retries", 0),
+                   iterations=self.newton_iterations, retries=getattr(self._sub, "retries", 0),
                    assemblies=getattr(self._sub, "assemblies", 0))
         return out
 
@@ -397,14 +398,15 @@ class ColumnSolver:
             self._w_bc.x.array[:] = state["ln_omega_bc"]
         self._eps_solved, self._beta_solved = state["eps_solved"], state["beta_solved"]
         self._matrix_key = None
-        self._sub.stale = True
+        self._sub.assembled = False
         self.t, self.step_count = float(state["t"]), int(state["step_count"])
         self._levels = int(state["levels"])
         self._G_c = float(state.get("forcing_correction", 0.0))
         self.control_solves = int(state.get("control_solves", 0))
         self._u_tau_hist = [float(v) for v in state["u_tau_hist"]]
         self.timings.update(state.get("timings", {}))
-        self._sub.iterations = int(state.get("iterations", 0))
+        setattr(self._sub, "solves" if isinstance(self._sub, LinearSubSolve) else "iterations",
+                int(state.get("iterations", 0)))
         for name in ("retries", "assemblies"):
             if hasattr(self._sub, name):
                 setattr(self._sub, name, int(state.get(name, 0)))
@@ -477,7 +479,7 @@ class ColumnSolver:
             if self.implicit_drag and not np.array_equal(self._beta_solved, self.beta.x.array):
                 changed = True
             if self.comm.allreduce(bool(changed), op=MPI.LOR):  # collective: every rank refactorises
-                self._sub.stale = True
+                self._sub.assembled = False
                 self._matrix_key, self._eps_solved = key, self.eps_f.x.array.copy()
                 if self.implicit_drag:
                     self._beta_solved = self.beta.x.array.copy()
@@ -568,7 +570,7 @@ class ColumnSolver:
     @property
     def newton_iterations(self) -> int:
         """Total Newton iterations (laminar: linear solves) so far."""
-        return self._sub.iterations
+        return self._sub.solves if isinstance(self._sub, LinearSubSolve) else self._sub.iterations
 
     @property
     def newton_retries(self) -> int:

@@ -1,21 +1,21 @@
-"""The PETSc layer of the 1DV column: one object per sub-solve, each under its own options prefix.
+"""The Newton sub-solve of the 1DV column (PETSc SNES under its own options prefix).
 
-Both solve a residual form F(w; v) = 0 with Dirichlet conditions, from forms compiled once:
+The column solves a residual form F(w; v) = 0 with Dirichlet conditions, from forms compiled once. A
+residual linear in w (the laminar closure) is one correction w <- w - J^{-1} F(w) by
+``fesed.fluid.linear.LinearSubSolve.for_residual`` (default KSP preonly + LU, refactorised only when its
+``assembled`` flag was cleared); a nonlinear one is a ``NewtonSubSolve``:
 
-- ``LinearSubSolve`` (F linear in w): one correction w <- w - J^{-1} F(w) with a KSP (default LU) whose
-  operator J is reassembled (and refactorised) only when marked ``stale``.
-- ``NewtonSubSolve``: PETSc SNES (default newtonls with the secant "l2" line search, LU; should a solve
-  fail, it is retried once from the same initial guess with the backtracking "bt" search) with its own
-  convergence test: converged when the residual norm fell below snes_rtol times its initial value (or
-  below snes_atol), or when the Newton update is small in every field f,
-  max |dw_f| <= field_rtol max(max |w_f|, floor_f) (the fields of a mixed unknown have unrelated scales,
-  so one global norm would hide one of them). snes_stol is left tiny so that the line search never stops
-  on it; snes_max_it bounds the iterations.
+PETSc SNES (default newtonls with the secant "l2" line search, LU; should a solve fail, it is retried once
+from the same initial guess with the backtracking "bt" search) with its own convergence test: converged
+when the residual norm fell below snes_rtol times its initial value (or below snes_atol), or when the
+Newton update is small in every field f, max |dw_f| <= field_rtol max(max |w_f|, floor_f) (the fields of a
+mixed unknown have unrelated scales, so one global norm would hide one of them). snes_stol is left tiny so
+that the line search never stops on it; snes_max_it bounds the iterations.
 
-Options: defaults under the prefix are set unless already in PETSc's options database (e.g. from the
-command line); ``overrides`` (full option names without the dash) are applied last. Options this object
-put into the database are removed again after setFromOptions, so solvers never leak options into each
-other.
+Options (fesed.fluid.linear's convention for every sub-solve): :data:`SNES_DEFAULTS` < ``overrides`` (full
+option names without the dash, those of this prefix) < PETSc's options database when the solver is built
+(PETSC_OPTIONS, the command line); pushed into the database for setFromOptions and taken out again, so
+solvers never leak options into each other.
 """
 from __future__ import annotations
 
@@ -27,104 +27,19 @@ from petsc4py import PETSc
 
 import numpy as np
 
-import dolfinx.fem as fem
-import dolfinx.fem.petsc as fem_petsc
+from fesed.fluid.linear import ResidualSystem, SubSolveError, options_in_database, resolve_options
 
-KSP_DEFAULTS = {"ksp_type": "preonly", "pc_type": "lu"}
 SNES_DEFAULTS = {"snes_type": "newtonls", "snes_linesearch_type": "l2", "snes_max_it": 50,
                  "snes_stol": 1e-14, "snes_atol": 0.0, "snes_rtol": 1e-9,
                  "ksp_type": "preonly", "pc_type": "lu"}
 
 
-class SubSolveError(RuntimeError):
-    """A sub-solve failed; ``field`` names the unknown that failed (or is the most suspicious)."""
-
-    def __init__(self, message: str, field: str):
-        super().__init__(message)
-        self.field = field
+def prefixed_options(prefix: str, overrides) -> dict:
+    """The entries of ``overrides`` (full option names) under ``prefix``, keys without it."""
+    return {k[len(prefix):]: v for k, v in dict(overrides or {}).items() if k.startswith(prefix)}
 
 
-def _apply_options(obj, prefix: str, defaults: dict, overrides) -> None:
-    opts = PETSc.Options()
-    restore = {}  # option name -> value before (None: absent)
-    for key, value in defaults.items():
-        if not opts.hasName(prefix + key):
-            opts[prefix + key] = value
-            restore[prefix + key] = None
-    for key, value in dict(overrides or {}).items():
-        if key.startswith(prefix):
-            if key not in restore:
-                restore[key] = opts.getString(key) if opts.hasName(key) else None
-            opts[key] = value
-    obj.setOptionsPrefix(prefix)
-    obj.setFromOptions()
-    for name, old in restore.items():
-        if old is None:
-            opts.delValue(name)
-        else:
-            opts[name] = old
-
-
-class _ResidualSystem:
-    """Compiled residual and Jacobian, their PETSc vector/matrix, and the BC-consistent assembly."""
-
-    def __init__(self, F, J, w: fem.Function, bcs):
-        self.w, self.bcs = w, list(bcs)
-        self.F, self.J = fem.form(F), fem.form(J)
-        self.b = fem_petsc.create_vector(self.F)
-        self.A = fem_petsc.create_matrix(self.J)
-        self.seconds = 0.0
-
-    def assemble_residual(self, x: PETSc.Vec, b: PETSc.Vec) -> None:
-        with b.localForm() as b_local:
-            b_local.set(0.0)
-        fem_petsc.assemble_vector(b, self.F)
-        fem_petsc.apply_lifting(b, [self.J], bcs=[self.bcs], x0=[x], scale=-1.0)
-        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        fem_petsc.set_bc(b, self.bcs, x, -1.0)
-
-    def assemble_jacobian(self, A: PETSc.Mat) -> None:
-        A.zeroEntries()
-        fem_petsc.assemble_matrix(A, self.J, bcs=self.bcs)
-        A.assemble()
-
-
-class LinearSubSolve(_ResidualSystem):
-    """w <- w - J^{-1} F(w) for a residual F linear in w; J refactorised only after ``stale = True``."""
-
-    def __init__(self, F, J, w, bcs, prefix: str, comm: MPI.Comm, overrides=None, field: str = "u"):
-        super().__init__(F, J, w, bcs)
-        self.field = field
-        self.dx = self.b.duplicate()
-        self.ksp = PETSc.KSP().create(comm)
-        self.ksp.setOperators(self.A)
-        _apply_options(self.ksp, prefix, KSP_DEFAULTS, overrides)
-        self.stale = True
-        self.iterations = 0
-        self.assemblies = 0
-
-    def solve(self) -> int:
-        """One linear solve; returns 1 (the number of corrections). Raises SubSolveError."""
-        t0 = time.perf_counter()
-        if self.stale:
-            self.assemble_jacobian(self.A)
-            self.ksp.setOperators(self.A)
-            self.stale = False
-            self.assemblies += 1
-        x = self.w.vector
-        self.assemble_residual(x, self.b)
-        self.ksp.solve(self.b, self.dx)
-        reason = self.ksp.getConvergedReason()
-        if reason < 0:
-            raise SubSolveError(f"KSP diverged (reason {reason})", self.field)
-        x.axpy(-1.0, self.dx)
-        self.w.x.scatter_forward()
-        self.iterations += 1
-        self.seconds += time.perf_counter() - t0
-        return 1
-
-
-class NewtonSubSolve(_ResidualSystem):
+class NewtonSubSolve(ResidualSystem):
     """SNES on F(w) = 0 with a per-field step convergence test (see the module docstring).
 
     fields: sequence of (name, local dof indices into w, floor) for the convergence test and messages.
@@ -135,17 +50,17 @@ class NewtonSubSolve(_ResidualSystem):
         super().__init__(F, J, w, bcs)
         self.prefix, self.fallback_linesearch = prefix, fallback_linesearch
         self.retries = 0
-        name = prefix + "snes_linesearch_type"
-        opts = PETSc.Options()
-        self.linesearch = str(dict(overrides or {}).get(name) or (opts.getString(name) if opts.hasName(name)
-                                                                 else SNES_DEFAULTS["snes_linesearch_type"]))
+        self.options = resolve_options(prefix, SNES_DEFAULTS, prefixed_options(prefix, overrides))
+        self.linesearch = str(self.options["snes_linesearch_type"])
         self.comm = comm
         self.fields = [(name, np.asarray(idx, dtype=np.int32), float(floor)) for name, idx, floor in fields]
         self.x = w.vector.duplicate()
         self.snes = PETSc.SNES().create(comm)
         self.snes.setFunction(self._residual, self.b)
         self.snes.setJacobian(self._jacobian, self.A)
-        _apply_options(self.snes, prefix, SNES_DEFAULTS, overrides)
+        self.snes.setOptionsPrefix(prefix)
+        with options_in_database(prefix, self.options):
+            self.snes.setFromOptions()
         self.rtol, self.atol, _stol, self.max_it = self.snes.getTolerances()
         self.field_rtol = field_rtol
         self._fnorm0 = 0.0
@@ -192,8 +107,9 @@ class NewtonSubSolve(_ResidualSystem):
             return R.DIVERGED_MAX_IT
         return R.ITERATING
 
-    def solve(self) -> int:
-        """Newton from the current w; returns the iteration count. Raises SubSolveError naming a field."""
+    def solve(self, x=None, *, step: int = 0, t: float = 0.0) -> int:
+        """Newton from the current w; returns the iteration count. Raises SubSolveError naming a field.
+        (x, step and t: as LinearSubSolve.solve's, unused: the unknown is w.)"""
         t0 = time.perf_counter()
         self.w.vector.copy(self.x)
         x0 = self.x.copy()
@@ -224,16 +140,9 @@ class NewtonSubSolve(_ResidualSystem):
 
     def _set_linesearch(self, kind: str) -> None:
         """Switch the line search type (through the options database, which is left as it was)."""
-        opts = PETSc.Options()
-        name = self.prefix + "snes_linesearch_type"
-        old = opts.getString(name) if opts.hasName(name) else None
-        opts[name] = kind
-        self.snes.setFromOptions()
+        with options_in_database(self.prefix, dict(self.options, snes_linesearch_type=kind)):
+            self.snes.setFromOptions()
         self.snes.setConvergenceTest(self._converged)
-        if old is None:
-            opts.delValue(name)
-        else:
-            opts[name] = old
 
     def _worst_field(self) -> str:
         arr = self.w.x.array

@@ -52,6 +52,7 @@ from typing import Any
 import ufl
 from ufl import div, grad, inner, outer, sym
 
+from fesed.forms.terms import MomentumTermInputs, extra_sources
 from fesed.forms.time import bdf_derivative
 
 Expr = Any  # a UFL expression (Function, Constant, SpatialCoordinate algebra, ...)
@@ -80,6 +81,8 @@ class VANSCoefficients:
         None (absent).
     pressure_model: "A" (eps_f grad p) or "B" (grad p).
     dx: the cell measure (carries the quadrature degree).
+    extra_terms: the user's momentum sources (fesed.forms.terms), each (MomentumTermInputs) -> ufl.Form.
+    time: t^{n+1} [s] (a Constant) for the user terms, or None (they then see t = 0).
     """
 
     nu: Expr
@@ -95,6 +98,8 @@ class VANSCoefficients:
     drag_coefficient: tuple[Expr, Expr] | None = None
     pressure_model: str = "B"
     dx: Any = ufl.dx
+    extra_terms: tuple = ()
+    time: Expr | None = None
 
     def __post_init__(self):
         if self.pressure_model not in ("A", "B"):
@@ -207,7 +212,21 @@ def momentum(u: Expr, v: Expr, p: Expr, *, u_n: Expr, u_nm1: Expr, u_adv: Expr |
         beta, beta_us = c.drag_coefficient
         F += inner(beta * u - beta_us, v) * c.dx
     f = sources(v, c)
-    return F if f is None else F - f
+    F = F if f is None else F - f
+    if c.extra_terms:
+        F -= extra_sources(c.extra_terms, term_inputs(u, v, u_n, u_nm1, u_adv, c))
+    return F
+
+
+def term_inputs(u: Expr, v: Expr, u_n: Expr, u_nm1: Expr, u_adv: Expr | None,
+                c: VANSCoefficients) -> MomentumTermInputs:
+    """What a user momentum term receives (fesed.forms.terms) in the 3D equation."""
+    mesh = c.dx.ufl_domain() or ufl.domain.extract_unique_domain(u)
+    eps = fluid_fraction(c)
+    return MomentumTermInputs(u=u, v=v, u_n=u_n, u_nm1=u_nm1, u_adv=u_n if u_adv is None else u_adv,
+                              eps_f=1.0 if eps is None else eps, nu=c.nu, rho=c.rho, dt=c.dt,
+                              t=0.0 if c.time is None else c.time, x=ufl.SpatialCoordinate(mesh), dx=c.dx,
+                              mesh=mesh)
 
 
 def continuity(u: Expr, q: Expr, c: VANSCoefficients) -> ufl.Form:
@@ -291,6 +310,6 @@ def weak_mass_residual(u: Expr, q: Expr, c: VANSCoefficients) -> ufl.Form:
 __all__ = [
     "VANSCoefficients", "continuity", "convection", "coupled", "fluid_fraction", "mass_residual", "momentum",
     "pressure_correction", "pressure_gradient", "pressure_update", "pressure_weight", "sources", "stress",
-    "tentative_velocity", "time_derivative", "total_flux", "velocity_correction", "viscous",
+    "tentative_velocity", "term_inputs", "time_derivative", "total_flux", "velocity_correction", "viscous",
     "weak_mass_residual",
 ]

@@ -5,6 +5,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, Optional, Union
 
+from fesed.column.closures import check_coefficients, closure_names
+
+#: the built-in closures (fesed.column.builtin_closures); ``closure_names()`` lists every registered one
 CLOSURES = ("laminar", "k-omega", "spalart-allmaras", "mixing-length")
 MIXING_LENGTHS = ("van-driest", "bed-integral")
 GRAIN_VELOCITIES = ("point", "filtered")
@@ -33,7 +36,13 @@ class ColumnConfig:
     rho: float = 1000.0              #: fluid density [kg/m^3]
     dt: Optional[float] = None       #: time step [s]; None: period / 200 (wave forcing only)
     #: "laminar" | "k-omega" | "spalart-allmaras" (clear fluid over a smooth wall at y = 0) | "mixing-length"
+    #: or a closure registered with fesed.column.closures.register_closure
     closure: str = "laminar"
+    #: the closure's coefficients, name -> value, over its defaults; each closure declares its own, with
+    #: units and range (fesed.column.closures.ClosureCoefficient): k-omega the Wilcox2006 ones (alpha,
+    #: beta0, beta_star, sigma, sigma_star, sigma_do, c_lim, alpha0, r_beta, r_k, r_omega), SA cb1, sigma,
+    #: cb2, kappa, cw2, cw3, cv1, c2, c3 (all dimensionless, > 0); mixing length: kappa, a_plus, lm_max
+    closure_coefficients: Mapping[str, float] = field(default_factory=dict)
     u1: float = 1.06                 #: first-harmonic free-stream amplitude [m/s] (eq. 12)
     u2: float = 0.22                 #: second-harmonic amplitude [m/s] (eq. 12)
     period: Optional[float] = 5.0    #: wave period T [s]; None: driven by dpdx instead
@@ -100,8 +109,13 @@ class ColumnConfig:
             _fail("quadrature_degree", self.quadrature_degree, "an integer, 2 <= quadrature_degree <= 30")
         _positive(self, "nu")
         _positive(self, "rho")
-        if self.closure not in CLOSURES:
-            _fail("closure", self.closure, " | ".join(CLOSURES))
+        if self.closure not in closure_names():
+            _fail("closure", self.closure, " | ".join(closure_names()))
+        if not isinstance(self.closure_coefficients, Mapping):
+            _fail("closure_coefficients", self.closure_coefficients, "a mapping name -> value")
+        why = check_coefficients(self.closure, self.closure_coefficients)
+        if why is not None:
+            raise ValueError(f"ColumnConfig.closure_coefficients{why}")
         if self.start not in STARTS:
             _fail("start", self.start, " | ".join(STARTS))
         for name in ("u1", "u2", "t0"):

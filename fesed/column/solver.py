@@ -48,13 +48,11 @@ from fesed.column.subsolve import NewtonSubSolve
 from fesed.fluid.linear import LinearSubSolve, SubSolveError
 from fesed.forms.column import momentum_residual, point_value, wall_shear_rate
 from fesed.forms.time import bdf_coefficients, bdf_derivative
-from fesed.forms.turbulence import (SPALART_ALLMARAS, WILCOX2006, WILCOX2006_LOW_RE, eddy_viscosity_k_omega,
-                                    eddy_viscosity_mixing_length, eddy_viscosity_spalart_allmaras,
-                                    k_omega_residuals, spalart_allmaras_residual, van_driest_mixing_length)
+from fesed.column.builtin_closures import k_omega_coefficients
+from fesed.column.closures import ClosureInputs, get_closure
+from fesed.forms.terms import MomentumTermInputs, check_terms, extra_sources
 
 
-#: the closures with transported turbulence fields: their names in the mixed unknown after u
-TRANSPORTED = {"k-omega": ("k", "omega"), "spalart-allmaras": ("nu_tilde",)}
 
 
 def _eval(f: fem.Function, pts: np.ndarray, cells: np.ndarray) -> np.ndarray:
@@ -86,12 +84,19 @@ class ColumnSolver:
                        [kg/(m^2 s^2)] of the implicit drag term (0 unless set); None otherwise
     t [s], step_count, and per-phase wall times in ``timings`` [s].
 
+    closure: the registered closure of config.closure (fesed.column.closures).
+    extra_terms: the user's momentum sources, callables (fesed.forms.terms.MomentumTermInputs) ->
+    ufl.Form added to the momentum equation as + s (u is the unknown, v its test function, x[0] = y; see
+    fesed.forms.terms); with any, the laminar operator is refactorised every step.
+
     Collective on comm (default COMM_SELF: one column per rank).
     """
 
-    def __init__(self, config: ColumnConfig, comm: MPI.Comm = MPI.COMM_SELF, implicit_drag: bool = False):
+    def __init__(self, config: ColumnConfig, comm: MPI.Comm = MPI.COMM_SELF, implicit_drag: bool = False,
+                 extra_terms=None):
         self.config = cfg = config
         self.implicit_drag = bool(implicit_drag)
+        self.extra_terms = check_terms(extra_terms)
         if cfg.closure == "k-omega" and cfg.drag_damping and not self.implicit_drag:
             raise ValueError("ColumnConfig.drag_damping = True needs the drag coefficient field beta: build "
                              "ColumnSolver(..., implicit_drag=True) ([coupling] implicit_drag = true)")
@@ -114,7 +119,8 @@ class ColumnSolver:
         cfg, cell = self.config, self.mesh.ufl_cell()
         el_u = ufl.FiniteElement("Lagrange", cell, cfg.degree)
         self.Q = fem.FunctionSpace(self.mesh, ("Lagrange", 1))
-        names = TRANSPORTED.get(cfg.closure)
+        self.closure = get_closure(cfg.closure)
+        names = self.closure.transported
         if names:  # a mixed unknown (u, turbulence fields...)
             el_t = ufl.FiniteElement("Lagrange", cell, cfg.turbulence_degree)
             self.W = fem.FunctionSpace(self.mesh, ufl.MixedElement([el_u] + [el_t] * len(names)))
@@ -146,6 +152,7 @@ class ColumnSolver:
             self._update_mixing_length()
         c = lambda v: fem.Constant(self.mesh, PETSc.ScalarType(v))  # noqa: E731
         self._dt, self._G, self._u_tau = c(self.dt), c(0.0), c(0.0)
+        self._t_new = c(self.t + self.dt)  # t + dt of the step being solved [s], for the user terms
         self._nu, self._rho = c(self.config.nu), c(self.config.rho)  # constants: one compiled form for all
         self._coeffs = tuple(c(a) for a in bdf_coefficients(1))
         self._G_c = 0.0  # free-stream control: the correction of (1/rho) dp/dx [m/s^2] (last step's)
@@ -156,125 +163,82 @@ class ColumnSolver:
     def _build_forms(self):
         cfg, mesh = self.config, self.mesh
         eps = (self.eps_f, self._eps_n, self._eps_nm1)
-        nu = self._nu
-        if cfg.closure == "k-omega":
-            u, k, W = ufl.split(self.w)
-            v, phi, psi = ufl.TestFunctions(self.W)
-            u_n, k_n, W_n = ufl.split(self.w_n)
-            u_nm1, k_nm1, W_nm1 = ufl.split(self.w_nm1)
-            coef = WILCOX2006_LOW_RE if cfg.low_re else WILCOX2006
-            l_bed = self.l_m if cfg.bed_length_limit else None
-            nu_t = eddy_viscosity_k_omega(k, ufl.exp(W), u.dx(0), nu, coef, l_bed)
-            damping = None
-            if cfg.drag_damping:  # Hsu, Jenkins & Liu (2004) drag sink, beta at t + dt from the coupling
-                damping = (self.beta * (1.0 - cfg.drag_t_mf) / self._rho, cfg.drag_c3_omega)
-            r_k, r_w = k_omega_residuals(k, W, phi, psi, u.dx(0), ((k_n, W_n), (k_nm1, W_nm1)), eps, nu,
-                                         self._dt, self._coeffs, coef, switch_state=(k_n, W_n),
-                                         drag=damping, l_bed=l_bed)
-            extra = r_k + r_w
-            self._nu_t_state = eddy_viscosity_k_omega(k_n, ufl.exp(W_n), u_n.dx(0), nu, coef, l_bed)
-        elif cfg.closure == "spalart-allmaras":
-            u, nt = ufl.split(self.w)
-            v, phi = ufl.TestFunctions(self.W)
-            u_n, nt_n = ufl.split(self.w_n)
-            u_nm1, nt_nm1 = ufl.split(self.w_nm1)
-            wall_distance = ufl.SpatialCoordinate(mesh)[0]
-            nu_t = eddy_viscosity_spalart_allmaras(nt, nu)
-            extra = spalart_allmaras_residual(nt, phi, u.dx(0), (nt_n, nt_nm1), eps, nu, self._dt,
-                                              self._coeffs, wall_distance)
-            self._nu_t_state = eddy_viscosity_spalart_allmaras(nt_n, nu)
+        names = self.closure.transported
+        if names:  # the mixed unknown (u, fields...): u first
+            parts = [ufl.split(f) for f in (self.w, self.w_n, self.w_nm1)]
+            tests = ufl.TestFunctions(self.W)
+            u, u_n, u_nm1 = (p[0] for p in parts)
+            v = tests[0]
+            fields = {name: tuple(p[i + 1] for p in parts) + (tests[i + 1],) for i, name in enumerate(names)}
         else:
-            u, v = self.w, ufl.TestFunction(self.W)
-            u_n, u_nm1 = self.w_n, self.w_nm1
-            extra = 0
-            if cfg.closure == "mixing-length" and self.l_m is not None:  # Drake & Calantoni (2001)
-                lm = self.l_m if cfg.lm_max is None else ufl.min_value(self.l_m, cfg.lm_max)
-                nu_t = eddy_viscosity_mixing_length(u.dx(0), lm)
-                self._nu_t_state = eddy_viscosity_mixing_length(self.w_n.dx(0), lm)
-            elif cfg.closure == "mixing-length":
-                y = ufl.SpatialCoordinate(mesh)[0]
-                lm = van_driest_mixing_length(y, self._u_tau, nu, cfg.kappa, cfg.a_plus, cfg.lm_max)
-                nu_t = eddy_viscosity_mixing_length(u.dx(0), lm)
-                self._nu_t_state = eddy_viscosity_mixing_length(self.w_n.dx(0), lm)
-            else:
-                nu_t = 0
-                self._nu_t_state = None
+            u, v, u_n, u_nm1, fields = self.w, ufl.TestFunction(self.W), self.w_n, self.w_nm1, {}
+        inputs = ClosureInputs(u=u, v=v, u_n=u_n, u_nm1=u_nm1, fields=fields, eps=eps, nu=self._nu,
+                               rho=self._rho, dt=self._dt, bdf=self._coeffs, y=ufl.SpatialCoordinate(mesh)[0],
+                               u_tau=self._u_tau, config=cfg, solver=self,
+                               coefficients=self.closure.coefficient_values(cfg.closure_coefficients))
+        closure = self.closure.builder(inputs)
+        self._nu_t_state = closure.nu_t_state
+        if self._nu_t_state is not None and not ufl.domain.extract_domains(ufl.as_ufl(self._nu_t_state)):
+            # a number (a user's constant nu_t): as an expression on the mesh, for fem.Expression
+            self._nu_t_state = ufl.conditional(ufl.ge(inputs.y, 0.0), self._nu_t_state, self._nu_t_state)
         drag = (self.beta, self.beta_U_s) if self.implicit_drag else None
-        F = momentum_residual(u, v, (u_n, u_nm1), eps, nu, nu_t, self._G, self.F_fp, self._rho, self._dt,
-                              self._coeffs, drag=drag) + extra
-        if cfg.closure == "spalart-allmaras":
-            # UFL's estimate for the nested rational functions of SA is a degree in the thousands; a fixed
-            # rule of degree 6 changes the Re_tau = 178 channel's U+ by 8e-7 relative against degree 12
-            F = ufl.Form([itg.reconstruct(metadata={"quadrature_degree": cfg.quadrature_degree})
+        F = momentum_residual(u, v, (u_n, u_nm1), eps, self._nu, closure.nu_t, self._G, self.F_fp, self._rho,
+                              self._dt, self._coeffs, drag=drag)
+        if closure.residual is not None:
+            F = F + closure.residual
+        if self.extra_terms:
+            F = F - extra_sources(self.extra_terms, MomentumTermInputs(
+                u=u, v=v, u_n=u_n, u_nm1=u_nm1, u_adv=u_n, eps_f=self.eps_f, nu=self._nu, rho=self._rho,
+                dt=self._dt, t=self._t_new, x=ufl.SpatialCoordinate(mesh), dx=ufl.dx(domain=mesh), mesh=mesh))
+        if closure.quadrature_degree is not None:
+            F = ufl.Form([itg.reconstruct(metadata={"quadrature_degree": closure.quadrature_degree})
                           for itg in F.integrals()])
         self._F = F
         self._J = ufl.derivative(F, self.w, ufl.TrialFunction(self.W))
         ds = ufl.Measure("ds", domain=mesh, subdomain_data=self.facet_tags)
         self._form_dudy_bed = fem.form(wall_shear_rate(self.u, ds(BED)))
         self._form_u_top = fem.form(point_value(self.u, ds(TOP)))
-        u_new = ufl.split(self.w)[0] if self.config.closure in TRANSPORTED else self.w
-        self._form_u_top_new = fem.form(point_value(u_new, ds(TOP)))
+        self._form_u_top_new = fem.form(point_value(ufl.split(self.w)[0] if names else self.w, ds(TOP)))
         self._form_flux = fem.form(self.u * ufl.dx)
-        self._nu_t_expr = (None if self._nu_t_state is None
-                           else fem.Expression(self._nu_t_state, np.array([[0.5]])))
         mid = np.array([[0.5]])
-        if cfg.closure == "k-omega":
-            self._turbulence_exprs = (fem.Expression(k_n, mid), fem.Expression(ufl.exp(W_n), mid))
+        self._nu_t_expr = None if self._nu_t_state is None else fem.Expression(self._nu_t_state, mid)
+        self._turbulence_exprs, self._k_and_epsilon = None, None
+        if closure.turbulence is not None:
+            a, b, self._k_and_epsilon = closure.turbulence
+            self._turbulence_exprs = (fem.Expression(a, mid), fem.Expression(b, mid))
         elif self._nu_t_state is not None:
             self._turbulence_exprs = (self._nu_t_expr, fem.Expression(abs(u_n.dx(0)), mid))
-        else:
-            self._turbulence_exprs = None
 
     def _build_subsolve(self):
-        cfg = self.config
+        cfg, closure = self.config, self.closure
         bed = self.facet_tags.indices[self.facet_tags.values == BED]
         zero = PETSc.ScalarType(0.0)
-        if cfg.closure == "k-omega":
-            dofs = [fem.locate_dofs_topological(self.W.sub(i), 0, bed) for i in range(2)]
-            self.bcs = [fem.dirichletbc(zero, dofs[0], self.W.sub(0)),
-                        fem.dirichletbc(zero, dofs[1], self.W.sub(1)),
-                        self._omega_bc(bed)]
-        elif cfg.closure == "spalart-allmaras":  # u = 0 and nu tilde = 0 at the wall
-            self.bcs = [fem.dirichletbc(zero, fem.locate_dofs_topological(self.W.sub(i), 0, bed),
-                                        self.W.sub(i)) for i in range(2)]
-        else:
-            self.bcs = [fem.dirichletbc(zero, fem.locate_dofs_topological(self.V, 0, bed), self.V)]
-        u_ref = self.velocity_scale
-        if cfg.closure == "laminar":
-            self._sub = LinearSubSolve.for_residual(self._F, self._J, self.w, self.bcs, "fesed_column_momentum_",
+        target = self.W.sub(0) if closure.transported else self.V
+        self.bcs = [fem.dirichletbc(zero, fem.locate_dofs_topological(target, 0, bed), target)]
+        if closure.transported:  # default: every field zero at the bed
+            self.bcs += (closure.boundary_conditions(self, bed) if closure.boundary_conditions else
+                         [fem.dirichletbc(zero, fem.locate_dofs_topological(self.W.sub(i + 1), 0, bed),
+                                          self.W.sub(i + 1)) for i in range(len(closure.transported))])
+        if closure.linear:
+            self._sub = LinearSubSolve.for_residual(self._F, self._J, self.w, self.bcs, closure.prefix,
                                                     self.comm, options=cfg.petsc_options, field="u")
-        elif cfg.closure == "mixing-length":
-            self._sub = NewtonSubSolve(self._F, self._J, self.w, self.bcs, "fesed_column_momentum_",
-                                       self.comm, [("u", self._dofs["u"], 1e-6 * u_ref)], cfg.petsc_options)
-        elif cfg.closure == "spalart-allmaras":
-            fields = [("u", self._dofs["u"], 1e-6 * u_ref),
-                      ("nu_tilde", self._dofs["nu_tilde"], 1e-6 * cfg.nu)]
-            self._sub = NewtonSubSolve(self._F, self._J, self.w, self.bcs, "fesed_column_sa_",
-                                       self.comm, fields, cfg.petsc_options)
-        else:
-            fields = [("u", self._dofs["u"], 1e-6 * u_ref), ("k", self._dofs["k"], 1e-8 * u_ref**2),
-                      ("omega", self._dofs["omega"], 1.0)]
-            self._sub = NewtonSubSolve(self._F, self._J, self.w, self.bcs, "fesed_column_komega_",
-                                       self.comm, fields, cfg.petsc_options)
+            return
+        floors = closure.floors(self) if closure.floors else (1e-6 * self.velocity_scale,) * len(
+            closure.transported)
+        fields = [("u", self._dofs["u"], 1e-6 * self.velocity_scale)] + [
+            (name, self._dofs[name], floor) for name, floor in zip(closure.transported, floors)]
+        self._sub = NewtonSubSolve(self._F, self._J, self.w, self.bcs, closure.prefix, self.comm, fields,
+                                   cfg.petsc_options)
 
-    def _omega_bc(self, bed):
-        """Dirichlet condition on W = ln(omega) at the bed.
+    @property
+    def ln_omega_bc(self):
+        """k-omega: the Dirichlet values of ln(omega) at the bed (a Function on the turbulence space), else
+        None."""
+        return getattr(self, "_w_bc", None)
 
-        Smooth wall: the viscous-sublayer solution omega = 6 nu / (beta0 y^2) on every W node of the bed
-        cell (y <= y1, y1 the bed-cell height: Wilcox's resolved-wall value 6 nu / (beta0 y1^2) at y1); the
-        wall node, where omega is infinite, takes it at y1 e^-2, which makes the cell average of the linear
-        W equal that of the exact -2 ln y. Rough wall (ks > 0): Wilcox's rough-wall value at the wall node
-        only, updated every step from the friction velocity (``omega_wall``).
-        """
-        cfg, h1 = self.config, self.h_bed
-        self._w_bc = fem.Function(self.Vt, name="ln_omega_bc")
-        if cfg.ks > 0.0:
-            dofs = fem.locate_dofs_topological((self.W.sub(2), self.Vt), 0, bed)
-        else:
-            dofs = fem.locate_dofs_geometrical((self.W.sub(2), self.Vt), lambda x: x[0] <= h1 * (1 + 1e-9))
-            beta0, y_eff = WILCOX2006.beta0, h1 * math.exp(-2.0)
-            self._w_bc.interpolate(lambda x: np.log(6.0 * cfg.nu / (beta0 * np.maximum(x[0], y_eff)**2)))
-        return fem.dirichletbc(self._w_bc, dofs, self.W.sub(2))
+    @ln_omega_bc.setter
+    def ln_omega_bc(self, f) -> None:
+        self._w_bc = f
 
     # ---- initial state -----------------------------------------------------------------------------
     @property
@@ -289,7 +253,8 @@ class ColumnSolver:
         dpdx = self.config.dpdx
         return float(dpdx(t) if callable(dpdx) else dpdx) / self.config.rho
 
-    def _set_level(self, target: fem.Function, name: str, f) -> None:
+    def set_level(self, target: fem.Function, name: str, f) -> None:
+        """Set the part ``name`` (u or a transported field) of the level ``target`` (w_n, w_nm1) to f(x)."""
         space = self.V if name == "u" else self.Vt
         tmp = fem.Function(space)
         tmp.interpolate(f)
@@ -299,67 +264,28 @@ class ColumnSolver:
         cfg = self.config
         if start == "laminar-periodic":
             kw = dict(nu=cfg.nu, H=cfg.H, u1=cfg.u1, u2=cfg.u2, period=cfg.period)
-            self._set_level(self.w_n, "u", lambda x: stokes_layer(x[0], self.t, **kw))
-            self._set_level(self.w_nm1, "u", lambda x: stokes_layer(x[0], self.t - self.dt, **kw))
+            self.set_level(self.w_n, "u", lambda x: stokes_layer(x[0], self.t, **kw))
+            self.set_level(self.w_nm1, "u", lambda x: stokes_layer(x[0], self.t - self.dt, **kw))
             self._levels = 2
         elif start == "wall-law":
             G = self._dpdx_over_rho(self.t)
             u_tau = math.sqrt(cfg.H * abs(G))
-            self._set_level(self.w_n, "u", lambda x: -math.copysign(u_tau, G) * reichardt_u_plus(
+            self.set_level(self.w_n, "u", lambda x: -math.copysign(u_tau, G) * reichardt_u_plus(
                 x[0] * u_tau / cfg.nu, cfg.kappa))
             self._levels = 1
         else:  # rest
             self._levels = 1
-        if cfg.closure == "k-omega":
-            self._initialise_turbulence(start)
-        elif cfg.closure == "spalart-allmaras":
-            self._initialise_nu_tilde(start)
+        if self.closure.initialise is not None:
+            self.closure.initialise(self, start)
         if self._levels == 1:
             self.w_nm1.x.array[:] = self.w_n.x.array
         self._sync_u()
         tau = self.wall_shear_rate() * cfg.nu
         self._u_tau_hist = [math.sqrt(abs(tau))] * 2
 
-    def _initialise_turbulence(self, start: str):
-        cfg, c = self.config, WILCOX2006
-        if start == "wall-law":
-            u_tau, H, nu, h1 = self.velocity_scale, cfg.H, cfg.nu, self.h_bed
-
-            def k0(x):
-                damp = 1.0 - np.exp(-x[0] * u_tau / (nu * cfg.a_plus))
-                return u_tau**2 / math.sqrt(c.beta_star) * (1.0 - x[0] / H) * damp**2 + 1e-10 * u_tau**2
-
-            def w0(x):
-                y = np.maximum(x[0], h1)
-                om_log = u_tau / (math.sqrt(c.beta_star) * cfg.kappa * y)
-                return np.log(om_log + 6.0 * nu / (c.beta0 * y**2))
-        else:
-            k_init = 1.5 * (cfg.intensity_init * self.velocity_scale) ** 2
-            omega_init = k_init / (cfg.nut_ratio_init * cfg.nu)
-            y_eff = self.h_bed * math.exp(-2.0)
-            k0 = lambda x: np.full(x.shape[1], k_init)  # noqa: E731
-            # uniform omega, blended into the viscous-sublayer solution near the bed (the wall condition)
-            def w0(x):
-                return np.log(omega_init + 6.0 * cfg.nu / (c.beta0 * np.maximum(x[0], y_eff)**2))
-        for level in (self.w_n, self.w_nm1):
-            self._set_level(level, "k", k0)
-            self._set_level(level, "omega", w0)
-
-    def _initialise_nu_tilde(self, start: str):
-        """wall-law: nt = kappa u_tau y (1 - y/H), the log-layer balance of SA; otherwise nt = 3 nu, the
-        fully turbulent free-stream value of the NASA TMR (nu_t = 0.07 nu), zero at the wall."""
-        cfg = self.config
-        if start == "wall-law":
-            u_tau = self.velocity_scale
-            f = lambda x: SPALART_ALLMARAS.kappa * u_tau * x[0] * (1.0 - x[0] / cfg.H)  # noqa: E731
-        else:
-            f = lambda x: np.where(x[0] > 0.0, 3.0 * cfg.nu, 0.0)  # noqa: E731
-        for level in (self.w_n, self.w_nm1):
-            self._set_level(level, "nu_tilde", f)
-
     def set_velocity(self, f) -> None:
         """Set the velocity at t to f(x) (x: (3, n) points [m] -> [m/s]); the next step is a BDF1 start."""
-        self._set_level(self.w_n, "u", f)
+        self.set_level(self.w_n, "u", f)
         self.w_nm1.x.array[:] = self.w_n.x.array
         self._levels = 1
         self._sync_u()
@@ -429,8 +355,8 @@ class ColumnSolver:
         ut_n, ut_nm1 = self._u_tau_hist
         u_tau = max(2.0 * ut_n - ut_nm1, 0.0) if self._levels >= 2 else ut_n
         self._u_tau.value = u_tau
-        if cfg.closure == "k-omega" and cfg.ks > 0.0:
-            self._w_bc.x.array[:] = math.log(self.omega_wall(u_tau))
+        if self.closure.before_step is not None:
+            self.closure.before_step(self, u_tau)
 
     def _update_mixing_length(self) -> None:
         """l_m from the eps_f now set (the step's), when it changed (fesed.column.mixing)."""
@@ -447,7 +373,7 @@ class ColumnSolver:
         S_R = (200/ks+)^2 (ks+ <= 5), else 100/ks+ + ((200/ks+)^2 - 100/ks+) exp(5 - ks+), bounded by the
         smooth-wall node value 6 nu / (beta0 (y1 e^-2)^2). Without roughness, that smooth value."""
         cfg = self.config
-        smooth = 6.0 * cfg.nu / (WILCOX2006.beta0 * (self.h_bed * math.exp(-2.0))**2)
+        smooth = 6.0 * cfg.nu / (k_omega_coefficients(cfg).beta0 * (self.h_bed * math.exp(-2.0))**2)
         if cfg.ks <= 0.0:
             return smooth
         ks_plus = u_tau * cfg.ks / cfg.nu
@@ -468,6 +394,7 @@ class ColumnSolver:
         for const, a in zip(self._coeffs, coeffs):
             const.value = a
         G_wave = self._forcing(coeffs)
+        self._t_new.value = self.t + self.dt
         self._G.value = G_wave + self._G_c
         self._wall_values()
         if self.l_m is not None:
@@ -478,6 +405,7 @@ class ColumnSolver:
                                                                                        self.eps_f.x.array)
             if self.implicit_drag and not np.array_equal(self._beta_solved, self.beta.x.array):
                 changed = True
+            changed = changed or bool(self.extra_terms)  # a user term may change with t or the fields
             if self.comm.allreduce(bool(changed), op=MPI.LOR):  # collective: every rank refactorises
                 self._sub.assembled = False
                 self._matrix_key, self._eps_solved = key, self.eps_f.x.array.copy()
@@ -604,9 +532,8 @@ class ColumnSolver:
         if self._turbulence_exprs is None:
             return np.zeros(cells.size), np.zeros(cells.size)
         a, b = (np.asarray(e.eval(cells), dtype=float).reshape(-1) for e in self._turbulence_exprs)
-        if self.config.closure == "k-omega":
-            k = np.maximum(a, 0.0)
-            return k, WILCOX2006.beta_star * k * b
+        if self._k_and_epsilon is not None:
+            return self._k_and_epsilon(a, b)
         from fesed.closures.dispersion import local_equilibrium_turbulence  # keeps Numba out of fluid-only runs
         return local_equilibrium_turbulence(a, b)
 

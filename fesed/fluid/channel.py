@@ -45,12 +45,13 @@ class VANSChannel:
     """A :class:`VANSSolver` on the channel of ``config``, started per ``config.start`` and recording the
     layer-averaged streamwise velocity (``profiles``: y [m], t [s], ux [m/s]); collective.
 
-    ``eps_f``, ``particle_flux``, ``force`` go to :class:`VANSSolver` (None: absent).
+    ``eps_f``, ``particle_flux``, ``force`` go to :class:`VANSSolver` (None: absent), and so do
+    ``extra_terms``, the user's momentum sources (fesed.forms.terms).
     ``output_dir``: where ``fluid.xdmf`` is written (None: no field output).
     """
 
     def __init__(self, config: ChannelConfig, comm: MPI.Comm = MPI.COMM_WORLD, *, eps_f=None,
-                 particle_flux=None, force=None, output_dir: str | Path | None = None):
+                 particle_flux=None, force=None, output_dir: str | Path | None = None, extra_terms=None):
         self.config = config
         self.domain = build_channel(config, comm)
         body_force = config.f_x if config.forcing is not None else None
@@ -58,7 +59,7 @@ class VANSChannel:
             body_force = FreeStreamControl(config.forcing)
         self.body_force = body_force  # t -> f_x [m/s^2] (the grains' mean pressure gradient uses it too)
         self.solver = VANSSolver(self.domain, config.fluid, body_force=body_force, eps_f=eps_f,
-                                 particle_flux=particle_flux, force=force)
+                                 particle_flux=particle_flux, force=force, extra_terms=extra_terms)
         self.averager = HorizontalAverager(self.domain)
         fields = {"ux": self.solver.u[0]}
         if self.solver.eps_f is not None:

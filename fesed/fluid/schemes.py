@@ -17,9 +17,10 @@ from fesed.forms import vans
 
 def _momentum_deps(solver) -> set[str]:
     """What the momentum matrix depends on: the BDF weight a0, eps_f^{n+1} and, through the advecting
-    velocity or the eddy viscosity, the solution of the last steps."""
+    velocity or the eddy viscosity, the solution of the last steps (and, through a user term, anything)."""
     deps = {"bdf", "eps"}
-    if solver.config.scheme.convection in ("newton", "implicit") or solver.nu_sgs is not None:
+    if (solver.config.scheme.convection in ("newton", "implicit") or solver.nu_sgs is not None
+            or solver.coefficients.extra_terms):
         deps.add("always")
     return deps
 

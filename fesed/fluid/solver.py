@@ -38,6 +38,7 @@ from fesed.fluid.periodic import check_markers, check_periodic, periodic_constra
 from fesed.fluid.schemes import CoupledScheme, IPCSScheme
 from fesed.forms import sgs as sgs_forms
 from fesed.forms import vans
+from fesed.forms.terms import check_terms
 from fesed.forms.time import bdf_coefficients
 
 __all__ = ["FluidSolveError", "VANSSolver"]
@@ -59,6 +60,9 @@ class VANSSolver:
         expression, at the end of the step.
     force: F_fp / rho_f [m/s^2], the fluid-particle force per unit volume over rho_f: None, True, a
         Function or a UFL expression.
+    extra_terms: the user's momentum sources, callables (fesed.forms.terms.MomentumTermInputs) -> ufl.Form
+        added to eq. (2b) as + s (see fesed.forms.terms); with any, the momentum matrix is reassembled
+        every step (a term may depend on t or on the fields).
     drag_coefficient: semi-implicit drag: None (absent from the forms) or True, which makes
         ``drag_coefficient`` (beta / rho_f [1/s], scalar) and ``drag_source`` (beta U_s / rho_f [m/s^2],
         vector)
@@ -78,7 +82,7 @@ class VANSSolver:
 
     def __init__(self, domain: FluidDomain, fluid: FluidConfig, *,
                  body_force: Callable[[float], float | np.ndarray] | None = None,
-                 eps_f=None, particle_flux=None, force=None, drag_coefficient=None):
+                 eps_f=None, particle_flux=None, force=None, drag_coefficient=None, extra_terms=None):
         if not isinstance(fluid, FluidConfig):
             raise ValueError(f"fluid = {fluid!r}: expected a FluidConfig")
         check_markers(domain)
@@ -107,6 +111,7 @@ class VANSSolver:
             nu=self._nu, rho=self._rho, dt=self._dt, bdf=self._bdf, eps=self._eps_levels,
             particle_flux=self.particle_flux, force=self.force, body_force=self._f, gravity=self._g,
             nu_sgs=self.nu_sgs, pressure_model=fluid.scheme.pressure_model, dx=self.dx,
+            extra_terms=check_terms(extra_terms), time=self._t_new,
             drag_coefficient=(None if self.drag_coefficient is None
                               else (self.drag_coefficient, self.drag_source)))
         self.scheme = scheme_cls(self)
@@ -167,6 +172,7 @@ class VANSSolver:
         self._dt = fem.Constant(msh, PETSc.ScalarType(cfg.dt))
         self._bdf = tuple(fem.Constant(msh, PETSc.ScalarType(c)) for c in bdf_coefficients(1))
         self._ext = fem.Constant(msh, PETSc.ScalarType(0.0))
+        self._t_new = fem.Constant(msh, PETSc.ScalarType(0.0))  # t^{n+1} [s], for the user terms
         self.u_adv = self.u_n + self._ext * (self.u_n - self.u_nm1)
         self._body_force = body_force
         self._f = fem.Constant(msh, np.zeros(self.dim)) if body_force is not None else None
@@ -363,6 +369,7 @@ class VANSSolver:
         for c, v in zip(self._bdf, coeffs):
             c.value = v
         self._ext.value = 1.0 if order == 2 else 0.0
+        self._t_new.value = t_new
         if hasattr(self._body_force, "before_step"):  # a controlled forcing (fesed.fluid.control)
             self._body_force.before_step(self, coeffs)
         if self._f is not None:

@@ -14,6 +14,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from fesed.fluid.sgs_models import check_coefficients, model_names
+
 CELL_TYPES_2D = ("triangle", "quadrilateral")
 CELL_TYPES_3D = ("tetrahedron", "hexahedron")
 SCHEMES = ("ipcs", "coupled")
@@ -21,7 +23,7 @@ CONVECTION = ("newton", "implicit", "explicit", "none")
 CONVECTION_FORMS = ("skew", "conservative")
 FORCING_CONTROLS = ("none", "free-stream")
 PRESSURE_MODELS = ("A", "B")
-SGS_MODELS = ("none", "smagorinsky", "keqn")
+SGS_MODELS = ("none", "smagorinsky", "keqn")  # the built-ins; sgs_models.model_names(): all registered
 SGS_WALL_DAMPINGS = ("none", "van-driest")
 STARTS = ("stokes", "rest")
 SUBSOLVES = ("momentum", "pressure", "correction", "pressure_update", "sgs", "coupled")
@@ -163,7 +165,8 @@ class SGSConfig:
     nu_sgs = Ck sqrt(k) Delta; 'smagorinsky': nu_sgs = (Cs Delta)^2 |S|, |S| = sqrt(2 S:S); 'none'.
     """
 
-    model: str = _p("'none', 'smagorinsky' or 'keqn'", None, str(SGS_MODELS), "none")
+    model: str = _p("'none', 'smagorinsky', 'keqn' or a model registered with "
+                    "fesed.fluid.sgs_models.register_closure", None, str(SGS_MODELS), "none")
     Ck: float = _p("kEqn eddy-viscosity coefficient", "1", "(0, inf)", 0.094)
     Ce: float = _p("kEqn dissipation coefficient", "1", "(0, inf)", 1.048)
     Cs: float = _p("Smagorinsky coefficient", "1", "(0, inf)", 0.17)
@@ -176,9 +179,15 @@ class SGSConfig:
     A_plus: float = _p("van Driest damping constant A+", "1", "(0, inf)", 26.0)
     C_delta: float = _p("van Driest C_delta (OpenFOAM 0.158: kappa/C_delta y is the log-layer width)", "1",
                         "(0, inf)", 0.158)
+    coefficients: Mapping[str, float] = _p("a registered model's own coefficients, name -> value (units and "
+                                           "ranges declared with the model; the built-ins use the fields "
+                                           "above)", None, None, default_factory=dict)
 
     def __post_init__(self):
-        _check_choice(self, "model", SGS_MODELS)
+        _check_choice(self, "model", model_names())
+        why = check_coefficients(self.model, self.coefficients)
+        if why is not None:
+            raise ValueError(f"SGSConfig.coefficients{why}")
         _check_choice(self, "wall_damping", SGS_WALL_DAMPINGS)
         _check_positive(self, "A_plus", "C_delta")
         _check_positive(self, "Ck", "Ce", "Cs", "k_init")

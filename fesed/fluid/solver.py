@@ -36,7 +36,7 @@ from fesed.fluid.linear import FluidSolveError, LinearSubSolve
 from fesed.fluid.mesh import FluidDomain
 from fesed.fluid.periodic import check_markers, check_periodic, periodic_constraint
 from fesed.fluid.schemes import CoupledScheme, IPCSScheme
-from fesed.forms import sgs as sgs_forms
+from fesed.fluid.sgs_models import SGSInputs, get_model
 from fesed.forms import vans
 from fesed.forms.terms import check_terms
 from fesed.forms.time import bdf_coefficients
@@ -189,7 +189,8 @@ class VANSSolver:
     def _make_sgs(self) -> None:
         cfg, msh = self.config.sgs, self.domain.mesh
         self.k_sgs = self.nu_sgs = self.delta = None
-        if cfg.model == "none":
+        model = get_model(cfg.model)  # the SGS registry (fesed.fluid.sgs_models)
+        if model.builder is None:
             return
         D = compat.dg0_space(msh)
         vol = fem.petsc.assemble_vector(fem.form(ufl.TestFunction(D) * ufl.dx))
@@ -209,26 +210,14 @@ class VANSSolver:
             shear = [self._nu * self.u_n[i].dx(1) * ds_bed for i in range(self.dim) if i != 1]
             self._bed_shear_forms = [fem.form(f) for f in shear]
             self._bed_area = self.comm.allreduce(fem.assemble_scalar(fem.form(1.0 * ds_bed)), op=MPI.SUM)
-        if cfg.model == "smagorinsky":
-            self.nu_sgs = sgs_forms.nu_smagorinsky(self.u_adv, self.delta, cfg.Cs)
-            return
-        K = compat.lagrange_space(msh, cfg.k_degree)
-        d = self.domain
-        noslip = np.concatenate([d.facets(n) for n in ("bed", "wall") if n in d.markers])
-        bcs = [fem.dirichletbc(PETSc.ScalarType(0), fem.locate_dofs_topological(K, msh.topology.dim - 1,
-                                                                                 noslip), K)]
-        self.mpc_k = periodic_constraint(K, d, bcs)
-        Km = self.mpc_k.function_space
-        self.k_sgs, self.k_n, self.k_nm1 = (fem.Function(Km, name=n) for n in ("k_sgs", "k_n", "k_nm1"))
-        for k in (self.k_sgs, self.k_n, self.k_nm1):
-            k.x.array[:] = cfg.k_init
-        self.nu_sgs = sgs_forms.nu_keqn(self.k_n, self.delta, cfg.Ck)
-        k, w = ufl.TrialFunction(K), ufl.TestFunction(K)
-        a, L = sgs_forms.k_equation(k, w, k_n=self.k_n, k_nm1=self.k_nm1, u=self.u, u_prod=self.u,
-                                    nu=self._nu, nu_sgs=self.nu_sgs, delta=self.delta, Ce=cfg.Ce,
-                                    bdf=self._bdf, dt=self._dt, eps=self._eps_levels, dx=self.dx)
-        self.sgs_solve = LinearSubSolve("sgs", a, L, self.mpc_k, bcs, comm=self.comm,
-                                        options=self.config.scheme.petsc_options.get("sgs"))
+        parts = model.builder(SGSInputs(
+            u=self.u, u_adv=self.u_adv, delta=self.delta, nu=self._nu, dt=self._dt, bdf=self._bdf,
+            eps=self._eps_levels, dx=self.dx, config=cfg, solver=self,
+            coefficients=model.coefficient_values(cfg.coefficients)))
+        self.nu_sgs = parts.nu_sgs
+        if parts.k is not None:  # a transported model: its levels, constraint and sub-solve
+            self.k_sgs, self.k_n, self.k_nm1 = parts.k
+            self.mpc_k, self.sgs_solve = parts.constraint, parts.solve
 
     # --- state -------------------------------------------------------------------------------------------
     def initialize(self, u0=None, *, u_prev=None, p0=None, eps_f_prev=None, t0: float = 0.0) -> None:

@@ -8,49 +8,37 @@
 - "spalart-allmaras": SA-noft2, (u, nu tilde) by Newton (fesed_column_sa_), the coefficients of
   fesed.forms.turbulence.SpalartAllmaras likewise.
 
-The UFL forms are in fesed.forms.turbulence; UFL and DOLFINx are imported inside the builders, so that
-registering the built-ins (a config check) stays cheap.
+The UFL forms are in fesed.forms.turbulence. The column solver imports this module; a configuration is
+checked without it (fesed.column.closures knows the built-ins' names and coefficients).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 
+import dolfinx.fem as fem
 import numpy as np
+import ufl
+from petsc4py import PETSc
 
-from fesed.column.closures import ClosureCoefficient, ClosureForms, register_closure
-
-BUILTIN_NAMES = ("laminar", "k-omega", "spalart-allmaras", "mixing-length")
-
-K_OMEGA_COEFFICIENTS = tuple(ClosureCoefficient(n, "1", (0.0, None), d) for n, d in (
-    ("alpha", "production coefficient alpha (13/25)"), ("beta0", "omega sink beta0 (0.0708)"),
-    ("beta_star", "k sink beta* (9/100)"), ("sigma", "omega diffusivity sigma (1/2)"),
-    ("sigma_star", "k diffusivity sigma* (3/5)"), ("sigma_do", "cross-diffusion sigma_do (1/8)"),
-    ("c_lim", "stress limiter C_lim (7/8)"), ("alpha0", "low-Re alpha0 (1/9)"),
-    ("r_beta", "low-Re R_beta (8)"), ("r_k", "low-Re R_k (6)"), ("r_omega", "low-Re R_omega (2.61)")))
-SA_COEFFICIENTS = tuple(ClosureCoefficient(n, "1", (0.0, None), d) for n, d in (
-    ("cb1", "production cb1 (0.1355)"), ("sigma", "diffusivity sigma (2/3)"), ("cb2", "cb2 (0.622)"),
-    ("kappa", "von Karman constant of the wall distance (0.41)"), ("cw2", "cw2 (0.3)"), ("cw3", "cw3 (2)"),
-    ("cv1", "fv1 damping cv1 (7.1)"), ("c2", "S~ limiter c2 (0.7)"), ("c3", "S~ limiter c3 (0.9)")))
-
+from fesed.column.closures import K_OMEGA_COEFFICIENTS, SA_COEFFICIENTS, ClosureForms, register_closure
+from fesed.forms.turbulence import (SPALART_ALLMARAS, WILCOX2006, WILCOX2006_LOW_RE, eddy_viscosity_k_omega,
+                                    eddy_viscosity_mixing_length, eddy_viscosity_spalart_allmaras,
+                                    k_omega_residuals, spalart_allmaras_residual, van_driest_mixing_length)
 
 def k_omega_coefficients(config):
     """The Wilcox2006 coefficients of a k-omega column: standard or low-Re, with closure_coefficients."""
-    from fesed.forms.turbulence import WILCOX2006, WILCOX2006_LOW_RE
     base = WILCOX2006_LOW_RE if config.low_re else WILCOX2006
     return dataclasses.replace(base, **config.closure_coefficients) if config.closure_coefficients else base
 
 
 def sa_coefficients(config):
     """The SpalartAllmaras coefficients of an SA column, with closure_coefficients."""
-    from fesed.forms.turbulence import SPALART_ALLMARAS
     over = config.closure_coefficients
     return dataclasses.replace(SPALART_ALLMARAS, **over) if over else SPALART_ALLMARAS
 
 
 def _zero_at_bed(solver, bed, index: int):
-    import dolfinx.fem as fem
-    from petsc4py import PETSc
     dofs = fem.locate_dofs_topological(solver.W.sub(index), 0, bed)
     return fem.dirichletbc(PETSc.ScalarType(0.0), dofs, solver.W.sub(index))
 
@@ -61,9 +49,6 @@ def laminar(c) -> ClosureForms:
 
 
 def mixing_length(c) -> ClosureForms:
-    import ufl
-
-    from fesed.forms.turbulence import eddy_viscosity_mixing_length, van_driest_mixing_length
     cfg, s = c.config, c.solver
     if s.l_m is not None:  # Drake & Calantoni (2001), from the eps_f of the step
         lm = s.l_m if cfg.lm_max is None else ufl.min_value(s.l_m, cfg.lm_max)
@@ -75,9 +60,6 @@ def mixing_length(c) -> ClosureForms:
 
 # ---- k-omega ----------------------------------------------------------------------------------------
 def k_omega(c) -> ClosureForms:
-    import ufl
-
-    from fesed.forms.turbulence import eddy_viscosity_k_omega, k_omega_residuals
     cfg, s = c.config, c.solver
     k, k_n, k_nm1, phi = c.fields["k"]
     W, W_n, W_nm1, psi = c.fields["omega"]
@@ -109,7 +91,6 @@ def k_omega_bcs(solver, bed) -> list:
     node, where omega is infinite, takes it at y1 e^-2, which makes the cell average of the linear W equal
     that of the exact -2 ln y. Rough wall (ks > 0): Wilcox's rough-wall value at the wall node only, updated
     every step from the friction velocity (``ColumnSolver.omega_wall``)."""
-    import dolfinx.fem as fem
     cfg, h1 = solver.config, solver.h_bed
     W2 = solver.W.sub(2)
     solver.ln_omega_bc = fem.Function(solver.Vt, name="ln_omega_bc")
@@ -156,7 +137,6 @@ def k_omega_initialise(solver, start: str) -> None:
 
 # ---- Spalart-Allmaras -------------------------------------------------------------------------------
 def spalart_allmaras(c) -> ClosureForms:
-    from fesed.forms.turbulence import eddy_viscosity_spalart_allmaras, spalart_allmaras_residual
     nt, nt_n, nt_nm1, phi = c.fields["nu_tilde"]
     coef = sa_coefficients(c.config)
     residual = spalart_allmaras_residual(nt, phi, c.u.dx(0), (nt_n, nt_nm1), c.eps, c.nu, c.dt, c.bdf, c.y,
@@ -181,13 +161,14 @@ def sa_initialise(solver, start: str) -> None:
         solver.set_level(level, "nu_tilde", f)
 
 
-register_closure("laminar", laminar, linear=True, doc="no eddy viscosity")
+register_closure("laminar", laminar, linear=True, doc="no eddy viscosity", replace=True)
 register_closure(
     "k-omega", k_omega, transported=("k", "omega"), prefix="fesed_column_komega_",
     coefficients=K_OMEGA_COEFFICIENTS, boundary_conditions=k_omega_bcs, initialise=k_omega_initialise,
-    floors=lambda s: (1e-8 * s.velocity_scale**2, 1.0), before_step=k_omega_wall, doc="Wilcox (2006)")
+    floors=lambda s: (1e-8 * s.velocity_scale**2, 1.0), before_step=k_omega_wall, doc="Wilcox (2006)", replace=True)
 register_closure(
     "spalart-allmaras", spalart_allmaras, transported=("nu_tilde",), prefix="fesed_column_sa_",
     coefficients=SA_COEFFICIENTS, boundary_conditions=lambda s, bed: [_zero_at_bed(s, bed, 1)],
-    initialise=sa_initialise, floors=lambda s: (1e-6 * s.config.nu,), doc="SA-noft2, smooth wall at y = 0")
-register_closure("mixing-length", mixing_length, doc="van Driest or bed-integral mixing length")
+    initialise=sa_initialise, floors=lambda s: (1e-6 * s.config.nu,), doc="SA-noft2, smooth wall at y = 0",
+    replace=True)
+register_closure("mixing-length", mixing_length, doc="van Driest or bed-integral mixing length", replace=True)

@@ -2,8 +2,9 @@
 
 A closure gives the eddy viscosity nu_t of the column's momentum equation (fesed.forms.column) and, for a
 transported closure, the residuals of its own fields, solved together with u in one Newton system. The
-built-ins ("laminar", "mixing-length", "k-omega", "spalart-allmaras", fesed.column.builtin_closures) are
-registered like any user closure. A user's closure, e.g. a constant eddy viscosity::
+built-ins ("laminar", "mixing-length", "k-omega", "spalart-allmaras") are registered like any user closure,
+by fesed.column.builtin_closures when it is imported (the solver imports it); their names and declared
+coefficients are known here already, so that a configuration is checked without UFL. A user's closure, e.g. a constant eddy viscosity::
 
     from fesed.column.closures import ClosureCoefficient, ClosureForms, register_closure
 
@@ -135,8 +136,21 @@ class ColumnClosure:
         return out
 
 
+#: the built-in closures (registered by fesed.column.builtin_closures) and their declared coefficients
+BUILTIN_NAMES = ("laminar", "k-omega", "spalart-allmaras", "mixing-length")
+K_OMEGA_COEFFICIENTS = tuple(ClosureCoefficient(n, "1", (0.0, None), d) for n, d in (
+    ("alpha", "production coefficient alpha (13/25)"), ("beta0", "omega sink beta0 (0.0708)"),
+    ("beta_star", "k sink beta* (9/100)"), ("sigma", "omega diffusivity sigma (1/2)"),
+    ("sigma_star", "k diffusivity sigma* (3/5)"), ("sigma_do", "cross-diffusion sigma_do (1/8)"),
+    ("c_lim", "stress limiter C_lim (7/8)"), ("alpha0", "low-Re alpha0 (1/9)"),
+    ("r_beta", "low-Re R_beta (8)"), ("r_k", "low-Re R_k (6)"), ("r_omega", "low-Re R_omega (2.61)")))
+SA_COEFFICIENTS = tuple(ClosureCoefficient(n, "1", (0.0, None), d) for n, d in (
+    ("cb1", "production cb1 (0.1355)"), ("sigma", "diffusivity sigma (2/3)"), ("cb2", "cb2 (0.622)"),
+    ("kappa", "von Karman constant of the wall distance (0.41)"), ("cw2", "cw2 (0.3)"), ("cw3", "cw3 (2)"),
+    ("cv1", "fv1 damping cv1 (7.1)"), ("c2", "S~ limiter c2 (0.7)"), ("c3", "S~ limiter c3 (0.9)")))
+BUILTIN_COEFFICIENTS = {"k-omega": K_OMEGA_COEFFICIENTS, "spalart-allmaras": SA_COEFFICIENTS}
+
 _REGISTRY: dict[str, ColumnClosure] = {}
-_BUILTINS_LOADED = False
 
 
 def register_closure(name: str, builder: Callable[[ClosureInputs], ClosureForms], *,
@@ -146,10 +160,9 @@ def register_closure(name: str, builder: Callable[[ClosureInputs], ClosureForms]
                      doc: str = "", replace: bool = False) -> ColumnClosure:
     """Register a column closure under ``name`` (ColumnConfig.closure = name); see :class:`ColumnClosure`.
     ValueError if the name is taken (unless replace=True) or a transported closure is declared linear."""
-    _load_builtins()
     if not isinstance(name, str) or not name:
         raise ValueError(f"register_closure: name = {name!r}: a non-empty string")
-    if name in _REGISTRY and not replace:
+    if (name in _REGISTRY or name in BUILTIN_NAMES) and not replace:
         raise ValueError(f"register_closure: a closure {name!r} is registered already (replace=True to "
                          "replace it)")
     if not callable(builder):
@@ -164,7 +177,6 @@ def register_closure(name: str, builder: Callable[[ClosureInputs], ClosureForms]
 
 def unregister_closure(name: str) -> None:
     """Remove a user's closure (the built-ins stay)."""
-    from fesed.column.builtin_closures import BUILTIN_NAMES
     if name in BUILTIN_NAMES:
         raise ValueError(f"unregister_closure: {name!r} is a built-in closure")
     _REGISTRY.pop(name, None)
@@ -172,22 +184,22 @@ def unregister_closure(name: str) -> None:
 
 def closure_names() -> tuple[str, ...]:
     """The registered closures' names, built-ins first."""
-    _load_builtins()
-    return tuple(_REGISTRY)
+    return BUILTIN_NAMES + tuple(n for n in _REGISTRY if n not in BUILTIN_NAMES)
 
 
 def get_closure(name: str) -> ColumnClosure:
-    """The closure registered as ``name``; ValueError listing the registered ones."""
-    _load_builtins()
+    """The closure registered as ``name``; ValueError listing the registered ones (the built-ins are
+    registered once fesed.column.builtin_closures is imported, as by the solver)."""
     if name not in _REGISTRY:
-        raise ValueError(f"closure {name!r} is not registered; registered: {', '.join(_REGISTRY)}")
+        raise ValueError(f"closure {name!r} is not registered; registered: {', '.join(closure_names())}")
     return _REGISTRY[name]
 
 
 def check_coefficients(name: str, values: Mapping[str, Any]) -> str | None:
     """None if every entry of ``values`` is a declared coefficient of closure ``name`` within its range,
     else the message (naming key, value, units and the allowed range)."""
-    declared = {c.name: c for c in get_closure(name).coefficients}
+    entry = _REGISTRY.get(name)
+    declared = {c.name: c for c in (entry.coefficients if entry else BUILTIN_COEFFICIENTS.get(name, ()))}
     for key, value in values.items():
         if key not in declared:
             allowed = ", ".join(declared) or "none"
@@ -198,12 +210,5 @@ def check_coefficients(name: str, values: Mapping[str, Any]) -> str | None:
     return None
 
 
-def _load_builtins() -> None:
-    global _BUILTINS_LOADED
-    if not _BUILTINS_LOADED:
-        _BUILTINS_LOADED = True
-        import fesed.column.builtin_closures  # noqa: F401  (registers the built-ins)
-
-
-__all__ = ["ClosureCoefficient", "ClosureForms", "ClosureInputs", "ColumnClosure", "check_coefficients",
+__all__ = ["BUILTIN_NAMES", "ClosureCoefficient", "ClosureForms", "ClosureInputs", "ColumnClosure", "check_coefficients",
            "closure_names", "get_closure", "register_closure", "unregister_closure"]

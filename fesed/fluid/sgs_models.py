@@ -1,7 +1,7 @@
 """The sub-grid-scale (eddy-viscosity) registry of the VANS channel: ``register_closure(name, builder)``.
 
 ``SGSConfig.model`` names a registered model; the built-ins "none", "smagorinsky" and "keqn" (the forms in
-fesed.forms.sgs) are registered here like a user's. A builder receives :class:`SGSInputs` and returns
+fesed.forms.sgs) are registered like a user's, by fesed.fluid.sgs_builtin (which the solver imports). A builder receives :class:`SGSInputs` and returns
 :class:`SGSParts`: the eddy viscosity nu_sgs [m^2/s] that enters eq. (2b) as R = nu grad u + 2 nu_sgs S(u)
 (fesed.forms.vans.stress) and, for a transported model, its k levels and sub-solve. A constant eddy
 viscosity, for example::
@@ -85,7 +85,7 @@ def register_closure(name: str, builder: Callable[[SGSInputs], SGSParts] | None,
     """Register an SGS model under ``name`` (SGSConfig.model = name). ValueError if taken (unless replace)."""
     if not isinstance(name, str) or not name:
         raise ValueError(f"register_closure: name = {name!r}: a non-empty string")
-    if name in _REGISTRY and not replace:
+    if (name in _REGISTRY or name in BUILTIN_NAMES) and not replace:
         raise ValueError(f"register_closure: an SGS model {name!r} is registered already (replace=True to "
                          "replace it)")
     if builder is not None and not callable(builder):
@@ -103,18 +103,19 @@ def unregister_closure(name: str) -> None:
 
 def model_names() -> tuple[str, ...]:
     """The registered SGS models' names, built-ins first."""
-    return tuple(_REGISTRY)
+    return BUILTIN_NAMES + tuple(n for n in _REGISTRY if n not in BUILTIN_NAMES)
 
 
 def get_model(name: str) -> SGSModel:
     if name not in _REGISTRY:
-        raise ValueError(f"SGS model {name!r} is not registered; registered: {', '.join(_REGISTRY)}")
+        raise ValueError(f"SGS model {name!r} is not registered; registered: {', '.join(model_names())}")
     return _REGISTRY[name]
 
 
 def check_coefficients(name: str, values: Mapping[str, Any]) -> str | None:
     """None if every entry is a declared coefficient of model ``name`` within its range, else why."""
-    declared = {c.name: c for c in get_model(name).coefficients}
+    entry = _REGISTRY.get(name)
+    declared = {c.name: c for c in (entry.coefficients if entry else ())}
     for key, value in values.items():
         if key not in declared:
             return (f"[{key!r}]: not a coefficient of SGS model {name!r} (its coefficients: "
@@ -125,48 +126,9 @@ def check_coefficients(name: str, values: Mapping[str, Any]) -> str | None:
     return None
 
 
-# ---- the built-ins ----------------------------------------------------------------------------------
-def smagorinsky(c: SGSInputs) -> SGSParts:
-    from fesed.forms import sgs as sgs_forms
-    return SGSParts(nu_sgs=sgs_forms.nu_smagorinsky(c.u_adv, c.delta, c.config.Cs))
-
-
-def keqn(c: SGSInputs) -> SGSParts:
-    """One-equation model (fesed.forms.sgs.k_equation): k_sgs on P_k_degree, 0 on no-slip walls."""
-    import numpy as np
-    import ufl
-    from dolfinx import fem
-    from petsc4py import PETSc
-
-    from fesed import dolfinx_compat as compat
-    from fesed.fluid.linear import LinearSubSolve
-    from fesed.fluid.periodic import periodic_constraint
-    from fesed.forms import sgs as sgs_forms
-    s, cfg = c.solver, c.config
-    d = s.domain
-    msh = d.mesh
-    K = compat.lagrange_space(msh, cfg.k_degree)
-    noslip = np.concatenate([d.facets(n) for n in ("bed", "wall") if n in d.markers])
-    bcs = [fem.dirichletbc(PETSc.ScalarType(0), fem.locate_dofs_topological(K, msh.topology.dim - 1,
-                                                                             noslip), K)]
-    mpc = periodic_constraint(K, d, bcs)
-    Km = mpc.function_space
-    k_sgs, k_n, k_nm1 = (fem.Function(Km, name=n) for n in ("k_sgs", "k_n", "k_nm1"))
-    for k in (k_sgs, k_n, k_nm1):
-        k.x.array[:] = cfg.k_init
-    nu_sgs = sgs_forms.nu_keqn(k_n, c.delta, cfg.Ck)
-    k, w = ufl.TrialFunction(K), ufl.TestFunction(K)
-    a, L = sgs_forms.k_equation(k, w, k_n=k_n, k_nm1=k_nm1, u=c.u, u_prod=c.u, nu=c.nu, nu_sgs=nu_sgs,
-                                delta=c.delta, Ce=cfg.Ce, bdf=c.bdf, dt=c.dt, eps=c.eps, dx=c.dx)
-    solve = LinearSubSolve("sgs", a, L, mpc, bcs, comm=s.comm,
-                           options=s.config.scheme.petsc_options.get("sgs"))
-    return SGSParts(nu_sgs=nu_sgs, k=(k_sgs, k_n, k_nm1), constraint=mpc, solve=solve)
-
-
+#: the built-in models, registered by fesed.fluid.sgs_builtin (imported by the solver)
 BUILTIN_NAMES = ("none", "smagorinsky", "keqn")
-register_closure("none", None)
-register_closure("smagorinsky", smagorinsky)
-register_closure("keqn", keqn)
 
-__all__ = ["SGSInputs", "SGSModel", "SGSParts", "check_coefficients", "get_model", "model_names",
+
+__all__ = ["BUILTIN_NAMES", "SGSInputs", "SGSModel", "SGSParts", "check_coefficients", "get_model", "model_names",
            "register_closure", "unregister_closure"]

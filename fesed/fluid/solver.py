@@ -36,6 +36,7 @@ from fesed.fluid.linear import FluidSolveError, LinearSubSolve
 from fesed.fluid.mesh import FluidDomain
 from fesed.fluid.periodic import check_markers, check_periodic, periodic_constraint
 from fesed.fluid.schemes import CoupledScheme, IPCSScheme
+from fesed.fluid import sgs_builtin  # noqa: F401  (registers the built-in SGS models)
 from fesed.fluid.sgs_models import SGSInputs, get_model
 from fesed.forms import vans
 from fesed.forms.terms import check_terms

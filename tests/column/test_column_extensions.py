@@ -10,7 +10,6 @@ discrete steady state must match it to solver tolerance.
 """
 import numpy as np
 import pytest
-import ufl
 
 from fesed.column import ColumnConfig, ColumnSolver
 from fesed.column.closures import (ClosureCoefficient, ClosureForms, closure_names, register_closure,

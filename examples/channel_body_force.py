@@ -15,8 +15,8 @@ unidirectional, u = (u(y), 0, 0), with nu u'' = -f(y), u(0) = 0, u'(H) = 0, so
     u(y) = f0 / nu (H y / 2 - y^2 / 2 + y^3 / (6 H)),
 
 a cubic. The solver (Taylor-Hood Q2-Q1, BDF in time) is stepped to that steady state; the script compares
-the computed profile at the velocity nodes with the formula, writes both to ``channel_body_force.csv`` in the working directory
-and exits non-zero if they differ by more than the tolerance.
+the computed profile at the velocity nodes with the formula, writes both to ``channel_body_force.csv`` in
+the working directory and exits non-zero if they differ by more than the tolerance.
 
 Run: ``python examples/channel_body_force.py`` (a 3D channel, a minute or so);
 ``FESED_EXAMPLES_QUICK=1 python examples/channel_body_force.py`` (2D, seconds).

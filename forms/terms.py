@@ -69,7 +69,8 @@ def check_terms(terms: Sequence[MomentumTerm] | None) -> tuple[MomentumTerm, ...
     terms = tuple(terms or ())
     for i, term in enumerate(terms):
         if not callable(term):
-            raise TypeError(f"extra_terms[{i}] = {term!r}: expected a callable (MomentumTermInputs) -> ufl.Form")
+            raise TypeError(f"extra_terms[{i}] = {term!r}: expected a callable "
+                            "(MomentumTermInputs) -> ufl.Form")
     return terms
 
 

@@ -77,8 +77,8 @@ def k_omega(c) -> ClosureForms:
         k_pos = np.maximum(k_vals, 0.0)
         return k_pos, beta_star * k_pos * omega_vals
 
-    return ClosureForms(nu_t=nu_t, nu_t_state=eddy_viscosity_k_omega(k_n, ufl.exp(W_n), c.u_n.dx(0), c.nu, coef,
-                                                                      l_bed),
+    nu_t_state = eddy_viscosity_k_omega(k_n, ufl.exp(W_n), c.u_n.dx(0), c.nu, coef, l_bed)
+    return ClosureForms(nu_t=nu_t, nu_t_state=nu_t_state,
                         residual=r_k + r_w, turbulence=(k_n, ufl.exp(W_n), k_and_epsilon))
 
 
@@ -165,7 +165,8 @@ register_closure("laminar", laminar, linear=True, doc="no eddy viscosity", repla
 register_closure(
     "k-omega", k_omega, transported=("k", "omega"), prefix="fesed_column_komega_",
     coefficients=K_OMEGA_COEFFICIENTS, boundary_conditions=k_omega_bcs, initialise=k_omega_initialise,
-    floors=lambda s: (1e-8 * s.velocity_scale**2, 1.0), before_step=k_omega_wall, doc="Wilcox (2006)", replace=True)
+    floors=lambda s: (1e-8 * s.velocity_scale**2, 1.0), before_step=k_omega_wall, doc="Wilcox (2006)",
+    replace=True)
 register_closure(
     "spalart-allmaras", spalart_allmaras, transported=("nu_tilde",), prefix="fesed_column_sa_",
     coefficients=SA_COEFFICIENTS, boundary_conditions=lambda s, bed: [_zero_at_bed(s, bed, 1)],

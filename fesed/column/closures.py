@@ -4,7 +4,8 @@ A closure gives the eddy viscosity nu_t of the column's momentum equation (fesed
 transported closure, the residuals of its own fields, solved together with u in one Newton system. The
 built-ins ("laminar", "mixing-length", "k-omega", "spalart-allmaras") are registered like any user closure,
 by fesed.column.builtin_closures when it is imported (the solver imports it); their names and declared
-coefficients are known here already, so that a configuration is checked without UFL. A user's closure, e.g. a constant eddy viscosity::
+coefficients are known here already, so that a configuration is checked without UFL. A user's closure,
+e.g. a constant eddy viscosity::
 
     from fesed.column.closures import ClosureCoefficient, ClosureForms, register_closure
 
@@ -210,5 +211,6 @@ def check_coefficients(name: str, values: Mapping[str, Any]) -> str | None:
     return None
 
 
-__all__ = ["BUILTIN_NAMES", "ClosureCoefficient", "ClosureForms", "ClosureInputs", "ColumnClosure", "check_coefficients",
+__all__ = ["BUILTIN_NAMES", "ClosureCoefficient", "ClosureForms", "ClosureInputs", "ColumnClosure",
+           "check_coefficients",
            "closure_names", "get_closure", "register_closure", "unregister_closure"]

@@ -413,7 +413,7 @@ class ColumnSolver:
                     self._beta_solved = self.beta.x.array.copy()
         self.w.x.array[:] = self.w_n.x.array
         try:
-            self._sub.solve()
+            self._sub.solve(step=self.step_count + 1, t=self.t + self.dt)
             if self.config.forcing_control == "free-stream":
                 self._control_free_stream(G_wave, coeffs[0])
         except SubSolveError as err:
@@ -439,7 +439,7 @@ class ColumnSolver:
                 return
             self._G_c -= err * a0 / self.dt
             self._G.value = G_wave + self._G_c
-            self._sub.solve()
+            self._sub.solve(step=self.step_count + 1, t=self.t + self.dt)
             self.control_solves += 1
 
     @property

@@ -179,6 +179,7 @@ class SGSConfig:
     A_plus: float = _p("van Driest damping constant A+", "1", "(0, inf)", 26.0)
     C_delta: float = _p("van Driest C_delta (OpenFOAM 0.158: kappa/C_delta y is the log-layer width)", "1",
                         "(0, inf)", 0.158)
+    kappa: float = _p("von Karman constant of the van Driest filter width", "1", "(0, inf)", 0.41)
     coefficients: Mapping[str, float] = _p("a registered model's own coefficients, name -> value (units and "
                                            "ranges declared with the model; the built-ins use the fields "
                                            "above)", None, None, default_factory=dict)
@@ -189,7 +190,7 @@ class SGSConfig:
         if why is not None:
             raise ValueError(f"SGSConfig.coefficients{why}")
         _check_choice(self, "wall_damping", SGS_WALL_DAMPINGS)
-        _check_positive(self, "A_plus", "C_delta")
+        _check_positive(self, "A_plus", "C_delta", "kappa")
         _check_positive(self, "Ck", "Ce", "Cs", "k_init")
         if self.k_degree not in (1, 2):
             _fail("SGSConfig", "k_degree", self.k_degree, "[1, 2]", "1")

@@ -1,8 +1,8 @@
 """The sub-grid-scale (eddy-viscosity) registry of the VANS channel: ``register_closure(name, builder)``.
 
 ``SGSConfig.model`` names a registered model; the built-ins "none", "smagorinsky" and "keqn" (the forms in
-fesed.forms.sgs) are registered like a user's, by fesed.fluid.sgs_builtin (which the solver imports). A builder receives :class:`SGSInputs` and returns
-:class:`SGSParts`: the eddy viscosity nu_sgs [m^2/s] that enters eq. (2b) as R = nu grad u + 2 nu_sgs S(u)
+fesed.forms.sgs) are registered like a user's, by fesed.fluid.sgs_builtin (which the solver imports). A
+builder receives :class:`SGSInputs` and returns :class:`SGSParts`: the eddy viscosity nu_sgs [m^2/s] that enters eq. (2b) as R = nu grad u + 2 nu_sgs S(u)
 (fesed.forms.vans.stress) and, for a transported model, its k levels and sub-solve. A constant eddy
 viscosity, for example::
 
@@ -130,5 +130,6 @@ def check_coefficients(name: str, values: Mapping[str, Any]) -> str | None:
 BUILTIN_NAMES = ("none", "smagorinsky", "keqn")
 
 
-__all__ = ["BUILTIN_NAMES", "SGSInputs", "SGSModel", "SGSParts", "check_coefficients", "get_model", "model_names",
+__all__ = ["BUILTIN_NAMES", "SGSInputs", "SGSModel", "SGSParts", "check_coefficients", "get_model",
+           "model_names",
            "register_closure", "unregister_closure"]

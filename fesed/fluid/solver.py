@@ -393,11 +393,12 @@ class VANSSolver:
 
     def _damp_filter_width(self) -> None:
         """Delta = min(Delta_cell, kappa/C_delta y (1 - exp(-y+/A+))) (OpenFOAM's vanDriestDelta; van Driest
-        1956): the SGS viscosity vanishes at the bed like the turbulence it models, instead of ~ Delta_cell."""
+        1956; kappa, C_delta, A+ of SGSConfig): the SGS viscosity vanishes at the bed like the turbulence it
+        models, instead of ~ Delta_cell."""
         cfg = self.config.sgs
         y = self._delta_height
         y_plus = y * self.friction_velocity() / float(self._nu.value)
-        damped = 0.41 / cfg.C_delta * y * (1.0 - np.exp(-y_plus / cfg.A_plus))
+        damped = cfg.kappa / cfg.C_delta * y * (1.0 - np.exp(-y_plus / cfg.A_plus))
         self.delta.x.array[:] = np.minimum(self._delta_geometric, damped)
 
     def needs_assembly(self, deps: set[str]) -> bool:

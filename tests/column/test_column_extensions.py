@@ -26,7 +26,8 @@ def steady_error(solver, f, nu_eff):
     for _ in range(40):
         solver.step()
     y = np.linspace(0.0, H, 33)
-    return float(np.max(np.abs(solver.sample(y) - half_poiseuille(y, f, nu_eff)))) / half_poiseuille(H, f, nu_eff)
+    err = float(np.max(np.abs(solver.sample(y) - half_poiseuille(y, f, nu_eff))))
+    return err / half_poiseuille(H, f, nu_eff)
 
 
 def config(**kw):

@@ -23,12 +23,14 @@ F, NU, H = 2.0, 0.5, 1.0
 @pytest.fixture
 def constant_model():
     register_closure("test-constant", lambda c: SGSParts(nu_sgs=c.coefficients["nu_t"]), coefficients=[
-        ClosureCoefficient("nu_t", "m^2/s", (0.0, None), "constant eddy viscosity", default=0.0, open_low=False)])
+        ClosureCoefficient("nu_t", "m^2/s", (0.0, None), "constant eddy viscosity", default=0.0,
+                           open_low=False)])
     yield "test-constant"
     unregister_closure("test-constant")
 
 
-@pytest.mark.parametrize("depth,cell,scheme", [(None, "quadrilateral", "ipcs"), (0.5, "hexahedron", "coupled")])
+@pytest.mark.parametrize("depth,cell,scheme", [(None, "quadrilateral", "ipcs"),
+                                               (0.5, "hexahedron", "coupled")])
 def test_constant_eddy_viscosity_gives_half_poiseuille_with_nu_plus_nu_t(constant_model, depth, cell, scheme):
     nu_t = 1.5
     assert constant_model in model_names()

@@ -6,7 +6,9 @@
     y, ux = solver.profiles()
 
 Forms live in ``fesed.forms.column`` and ``fesed.forms.turbulence``; this package holds the mesh, the
-configuration, the PETSc sub-solves and the time loop.
+configuration, the closure registry (``fesed.column.closures.register_closure``; the built-ins in
+``fesed.column.builtin_closures``), the PETSc sub-solves and the time loop. User momentum terms:
+``ColumnSolver(config, extra_terms=[...])`` (``fesed.forms.terms``).
 """
 from fesed.column.config import CLOSURES, ColumnConfig
 

@@ -52,6 +52,9 @@ from typing import Any
 import ufl
 from ufl import div, grad, inner, outer, sym
 
+from fesed.forms.terms import MomentumTermInputs, extra_sources
+from fesed.forms.time import bdf_derivative
+
 Expr = Any  # a UFL expression (Function, Constant, SpatialCoordinate algebra, ...)
 
 
@@ -64,7 +67,8 @@ class VANSCoefficients:
     nu: kinematic viscosity [m^2/s].
     rho: fluid density rho_f [kg/m^3].
     dt: time step [s].
-    bdf: (a0, a1, a2), d(phi)/dt ~ (a0 phi^{n+1} + a1 phi^n + a2 phi^{n-1}) / dt [1].
+    bdf: (a0, a1, a2), d(phi)/dt ~ (a0 phi^{n+1} + a1 phi^n + a2 phi^{n-1}) / dt [1]
+        (fesed.forms.time.bdf_coefficients).
     eps: (eps_f^{n+1}, eps_f^n, eps_f^{n-1}) fluid fraction [1], or None (eps_f = 1, terms absent).
     particle_flux: eps_s U_s at t^{n+1} [m/s], or None.
     force: F_fp / rho_f, fluid-particle force per unit volume over rho_f [m/s^2], or None.
@@ -77,6 +81,8 @@ class VANSCoefficients:
         None (absent).
     pressure_model: "A" (eps_f grad p) or "B" (grad p).
     dx: the cell measure (carries the quadrature degree).
+    extra_terms: the user's momentum sources (fesed.forms.terms), each (MomentumTermInputs) -> ufl.Form.
+    time: t^{n+1} [s] (a Constant) for the user terms, or None (they then see t = 0).
     """
 
     nu: Expr
@@ -92,6 +98,8 @@ class VANSCoefficients:
     drag_coefficient: tuple[Expr, Expr] | None = None
     pressure_model: str = "B"
     dx: Any = ufl.dx
+    extra_terms: tuple = ()
+    time: Expr | None = None
 
     def __post_init__(self):
         if self.pressure_model not in ("A", "B"):
@@ -129,10 +137,10 @@ def stress(u: Expr, c: VANSCoefficients) -> Expr:
 
 def time_derivative(u: Expr, v: Expr, u_n: Expr, u_nm1: Expr, c: VANSCoefficients) -> ufl.Form:
     """BDF approximation of int d(eps_f u)/dt . v."""
-    a0, a1, a2 = c.bdf
     eps = c.eps if c.eps is not None else (None, None, None)
-    ddt = a0 * _times_eps(eps[0], u) + a1 * _times_eps(eps[1], u_n) + a2 * _times_eps(eps[2], u_nm1)
-    return inner(ddt / c.dt, v) * c.dx
+    ddt = bdf_derivative(c.bdf, _times_eps(eps[0], u), _times_eps(eps[1], u_n), _times_eps(eps[2], u_nm1),
+                         c.dt)
+    return inner(ddt, v) * c.dx
 
 
 def convection(u: Expr, v: Expr, u_adv: Expr, c: VANSCoefficients, form: str = "skew") -> ufl.Form:
@@ -204,7 +212,21 @@ def momentum(u: Expr, v: Expr, p: Expr, *, u_n: Expr, u_nm1: Expr, u_adv: Expr |
         beta, beta_us = c.drag_coefficient
         F += inner(beta * u - beta_us, v) * c.dx
     f = sources(v, c)
-    return F if f is None else F - f
+    F = F if f is None else F - f
+    if c.extra_terms:
+        F -= extra_sources(c.extra_terms, term_inputs(u, v, u_n, u_nm1, u_adv, c))
+    return F
+
+
+def term_inputs(u: Expr, v: Expr, u_n: Expr, u_nm1: Expr, u_adv: Expr | None,
+                c: VANSCoefficients) -> MomentumTermInputs:
+    """What a user momentum term receives (fesed.forms.terms) in the 3D equation."""
+    mesh = c.dx.ufl_domain() or ufl.domain.extract_unique_domain(u)
+    eps = fluid_fraction(c)
+    return MomentumTermInputs(u=u, v=v, u_n=u_n, u_nm1=u_nm1, u_adv=u_n if u_adv is None else u_adv,
+                              eps_f=1.0 if eps is None else eps, nu=c.nu, rho=c.rho, dt=c.dt,
+                              t=0.0 if c.time is None else c.time, x=ufl.SpatialCoordinate(mesh), dx=c.dx,
+                              mesh=mesh)
 
 
 def continuity(u: Expr, q: Expr, c: VANSCoefficients) -> ufl.Form:
@@ -288,6 +310,6 @@ def weak_mass_residual(u: Expr, q: Expr, c: VANSCoefficients) -> ufl.Form:
 __all__ = [
     "VANSCoefficients", "continuity", "convection", "coupled", "fluid_fraction", "mass_residual", "momentum",
     "pressure_correction", "pressure_gradient", "pressure_update", "pressure_weight", "sources", "stress",
-    "tentative_velocity", "time_derivative", "total_flux", "velocity_correction", "viscous",
+    "tentative_velocity", "term_inputs", "time_derivative", "total_flux", "velocity_correction", "viscous",
     "weak_mass_residual",
 ]

@@ -36,8 +36,11 @@ from fesed.fluid.linear import FluidSolveError, LinearSubSolve
 from fesed.fluid.mesh import FluidDomain
 from fesed.fluid.periodic import check_markers, check_periodic, periodic_constraint
 from fesed.fluid.schemes import CoupledScheme, IPCSScheme
-from fesed.forms import sgs as sgs_forms
+from fesed.fluid import sgs_builtin  # noqa: F401  (registers the built-in SGS models)
+from fesed.fluid.sgs_models import SGSInputs, get_model
 from fesed.forms import vans
+from fesed.forms.terms import check_terms
+from fesed.forms.time import bdf_coefficients
 
 __all__ = ["FluidSolveError", "VANSSolver"]
 
@@ -58,6 +61,9 @@ class VANSSolver:
         expression, at the end of the step.
     force: F_fp / rho_f [m/s^2], the fluid-particle force per unit volume over rho_f: None, True, a
         Function or a UFL expression.
+    extra_terms: the user's momentum sources, callables (fesed.forms.terms.MomentumTermInputs) -> ufl.Form
+        added to eq. (2b) as + s (see fesed.forms.terms); with any, the momentum matrix is reassembled
+        every step (a term may depend on t or on the fields).
     drag_coefficient: semi-implicit drag: None (absent from the forms) or True, which makes
         ``drag_coefficient`` (beta / rho_f [1/s], scalar) and ``drag_source`` (beta U_s / rho_f [m/s^2],
         vector)
@@ -77,7 +83,7 @@ class VANSSolver:
 
     def __init__(self, domain: FluidDomain, fluid: FluidConfig, *,
                  body_force: Callable[[float], float | np.ndarray] | None = None,
-                 eps_f=None, particle_flux=None, force=None, drag_coefficient=None):
+                 eps_f=None, particle_flux=None, force=None, drag_coefficient=None, extra_terms=None):
         if not isinstance(fluid, FluidConfig):
             raise ValueError(f"fluid = {fluid!r}: expected a FluidConfig")
         check_markers(domain, required=("bed",))  # a free-slip top is optional (a duct has none)
@@ -106,6 +112,7 @@ class VANSSolver:
             nu=self._nu, rho=self._rho, dt=self._dt, bdf=self._bdf, eps=self._eps_levels,
             particle_flux=self.particle_flux, force=self.force, body_force=self._f, gravity=self._g,
             nu_sgs=self.nu_sgs, pressure_model=fluid.scheme.pressure_model, dx=self.dx,
+            extra_terms=check_terms(extra_terms), time=self._t_new,
             drag_coefficient=(None if self.drag_coefficient is None
                               else (self.drag_coefficient, self.drag_source)))
         self.scheme = scheme_cls(self)
@@ -164,8 +171,9 @@ class VANSSolver:
         self._nu = fem.Constant(msh, PETSc.ScalarType(cfg.nu))
         self._rho = fem.Constant(msh, PETSc.ScalarType(cfg.rho))
         self._dt = fem.Constant(msh, PETSc.ScalarType(cfg.dt))
-        self._bdf = tuple(fem.Constant(msh, PETSc.ScalarType(c)) for c in (1.0, -1.0, 0.0))
+        self._bdf = tuple(fem.Constant(msh, PETSc.ScalarType(c)) for c in bdf_coefficients(1))
         self._ext = fem.Constant(msh, PETSc.ScalarType(0.0))
+        self._t_new = fem.Constant(msh, PETSc.ScalarType(0.0))  # t^{n+1} [s], for the user terms
         self.u_adv = self.u_n + self._ext * (self.u_n - self.u_nm1)
         self._body_force = body_force
         self._f = fem.Constant(msh, np.zeros(self.dim)) if body_force is not None else None
@@ -182,7 +190,8 @@ class VANSSolver:
     def _make_sgs(self) -> None:
         cfg, msh = self.config.sgs, self.domain.mesh
         self.k_sgs = self.nu_sgs = self.delta = None
-        if cfg.model == "none":
+        model = get_model(cfg.model)  # the SGS registry (fesed.fluid.sgs_models)
+        if model.builder is None:
             return
         D = compat.dg0_space(msh)
         vol = fem.petsc.assemble_vector(fem.form(ufl.TestFunction(D) * ufl.dx))
@@ -202,26 +211,14 @@ class VANSSolver:
             shear = [self._nu * self.u_n[i].dx(1) * ds_bed for i in range(self.dim) if i != 1]
             self._bed_shear_forms = [fem.form(f) for f in shear]
             self._bed_area = self.comm.allreduce(fem.assemble_scalar(fem.form(1.0 * ds_bed)), op=MPI.SUM)
-        if cfg.model == "smagorinsky":
-            self.nu_sgs = sgs_forms.nu_smagorinsky(self.u_adv, self.delta, cfg.Cs)
-            return
-        K = compat.lagrange_space(msh, cfg.k_degree)
-        d = self.domain
-        noslip = np.concatenate([d.facets(n) for n in ("bed", "wall") if n in d.markers])
-        bcs = [fem.dirichletbc(PETSc.ScalarType(0), fem.locate_dofs_topological(K, msh.topology.dim - 1,
-                                                                                 noslip), K)]
-        self.mpc_k = periodic_constraint(K, d, bcs)
-        Km = self.mpc_k.function_space
-        self.k_sgs, self.k_n, self.k_nm1 = (fem.Function(Km, name=n) for n in ("k_sgs", "k_n", "k_nm1"))
-        for k in (self.k_sgs, self.k_n, self.k_nm1):
-            k.x.array[:] = cfg.k_init
-        self.nu_sgs = sgs_forms.nu_keqn(self.k_n, self.delta, cfg.Ck)
-        k, w = ufl.TrialFunction(K), ufl.TestFunction(K)
-        a, L = sgs_forms.k_equation(k, w, k_n=self.k_n, k_nm1=self.k_nm1, u=self.u, u_prod=self.u,
-                                    nu=self._nu, nu_sgs=self.nu_sgs, delta=self.delta, Ce=cfg.Ce,
-                                    bdf=self._bdf, dt=self._dt, eps=self._eps_levels, dx=self.dx)
-        self.sgs_solve = LinearSubSolve("sgs", a, L, self.mpc_k, bcs, comm=self.comm,
-                                        options=self.config.scheme.petsc_options.get("sgs"))
+        parts = model.builder(SGSInputs(
+            u=self.u, u_adv=self.u_adv, delta=self.delta, nu=self._nu, dt=self._dt, bdf=self._bdf,
+            eps=self._eps_levels, dx=self.dx, config=cfg, solver=self,
+            coefficients=model.coefficient_values(cfg.coefficients)))
+        self.nu_sgs = parts.nu_sgs
+        if parts.k is not None:  # a transported model: its levels, constraint and sub-solve
+            self.k_sgs, self.k_n, self.k_nm1 = parts.k
+            self.mpc_k, self.sgs_solve = parts.constraint, parts.solve
 
     # --- state -------------------------------------------------------------------------------------------
     def initialize(self, u0=None, *, u_prev=None, p0=None, eps_f_prev=None, t0: float = 0.0) -> None:
@@ -357,11 +354,12 @@ class VANSSolver:
     def _prepare(self, t_new: float) -> None:
         """BDF weights of this step, body force at t_new, which matrix coefficients changed."""
         order = self._order_next
-        coeffs = (1.5, -2.0, 0.5) if order == 2 else (1.0, -1.0, 0.0)
+        coeffs = bdf_coefficients(order)
         self._changed["bdf"] = any(abs(c.value - v) > 0 for c, v in zip(self._bdf, coeffs))
         for c, v in zip(self._bdf, coeffs):
             c.value = v
         self._ext.value = 1.0 if order == 2 else 0.0
+        self._t_new.value = t_new
         if hasattr(self._body_force, "before_step"):  # a controlled forcing (fesed.fluid.control)
             self._body_force.before_step(self, coeffs)
         if self._f is not None:
@@ -395,11 +393,12 @@ class VANSSolver:
 
     def _damp_filter_width(self) -> None:
         """Delta = min(Delta_cell, kappa/C_delta y (1 - exp(-y+/A+))) (OpenFOAM's vanDriestDelta; van Driest
-        1956): the SGS viscosity vanishes at the bed like the turbulence it models, instead of ~ Delta_cell."""
+        1956; kappa, C_delta, A+ of SGSConfig): the SGS viscosity vanishes at the bed like the turbulence it
+        models, instead of ~ Delta_cell."""
         cfg = self.config.sgs
         y = self._delta_height
         y_plus = y * self.friction_velocity() / float(self._nu.value)
-        damped = 0.41 / cfg.C_delta * y * (1.0 - np.exp(-y_plus / cfg.A_plus))
+        damped = cfg.kappa / cfg.C_delta * y * (1.0 - np.exp(-y_plus / cfg.A_plus))
         self.delta.x.array[:] = np.minimum(self._delta_geometric, damped)
 
     def needs_assembly(self, deps: set[str]) -> bool:

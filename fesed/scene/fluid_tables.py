@@ -56,6 +56,13 @@ _COLUMN_METADATA: dict[str, dict[str, Any]] = {
         "mixing-length (see mixing_length)",
         "range": str(CLOSURES),
     },
+    "closure_coefficients": {
+        "doc": "the closure's own coefficients, name -> value (dimensionless; k-omega: alpha, beta0, "
+        "beta_star, sigma, sigma_star, sigma_do, c_lim, alpha0, r_beta, r_k, r_omega; spalart-allmaras: cb1, "
+        "sigma, cb2, kappa, cw2, cw3, cv1, c2, c3; each > 0, checked against the closure's declared range; "
+        "{}: the published values)",
+        "units": "1",
+    },
     "t0": {"doc": "initial time", "units": "s"},
     "start": {
         "doc": "initial state: auto (laminar-periodic with the wave, else rest), laminar-periodic (the exact "

@@ -17,8 +17,14 @@ from typing import Any
 import numpy as np
 
 from fesed.closures.drag import DragLaw, drag_law
+from fesed.closures.grain_forces import BUILTIN_GRAIN_FORCES, RESERVED, GrainForce, grain_force
 
+#: the built-in forces, in the order fluid_forces computes (and total_force sums) them
 FORCE_NAMES = ("drag", "lift", "pressure", "buoyancy", "added_mass", "lubrication")
+# the FluidForceConfig fields that are the built-in grain forces' constants, in their params' order
+_BUILTIN_CONSTANTS = {"lift": ("lift_coefficient",), "pressure": (), "buoyancy": ("gravity",),
+                      "added_mass": ("added_mass_coefficient",),
+                      "lubrication": ("lubrication_gap_min", "lubrication_gap_max")}
 
 
 def _p(doc: str, units: str | None, rng: str | None, default: Any = None, factory=None):
@@ -61,6 +67,12 @@ class FluidForceConfig:
                                     "(0, lubrication_gap_max)", 1e-4)
     lubrication_gap_max: float = _p("gap beyond which there is no lubrication force, over d", "1",
                                     "(lubrication_gap_min, inf)", 0.1)
+    grain_forces: tuple[str | GrainForce, ...] = _p(
+        "further grain forces: names in fesed.closures.GRAIN_FORCES or GrainForce records, computed after "
+        "the built-ins", None, None, ())
+    grain_force_params: Mapping[str, Mapping[str, float]] = _p(
+        "overrides of the further grain forces' constants by force name, e.g. {'push': {'f_x': 1e-9}}", None,
+        None, factory=dict)
 
     def __post_init__(self):
         if self.drag is not None:
@@ -90,6 +102,31 @@ class FluidForceConfig:
             _fail("lubrication_gap_min", lo, "(0, lubrication_gap_max)", "1")
         if not _real(hi) or hi <= lo:
             _fail("lubrication_gap_max", hi, f"({lo!r}, inf)", "1")
+        self._check_grain_forces()
+
+    def _check_grain_forces(self) -> None:
+        extra = self.grain_forces
+        if isinstance(extra, (str, GrainForce)) or not isinstance(extra, (tuple, list)):
+            _fail("grain_forces", extra, "a tuple of grain force names or GrainForce records")
+        records = [grain_force(f) for f in extra]  # ValueError naming an unknown force and the allowed ones
+        names = [f.name for f in records]
+        for name in names:
+            if name in RESERVED or name in BUILTIN_GRAIN_FORCES or names.count(name) > 1:
+                _fail("grain_forces", tuple(extra), f"distinct names other than {RESERVED + FORCE_NAMES[1:]} "
+                      f"(the built-ins are switched by their own fields)")
+        object.__setattr__(self, "grain_forces", tuple(extra))
+        params = self.grain_force_params
+        if not isinstance(params, Mapping):
+            _fail("grain_force_params", params, "a mapping of force names to mappings of constants")
+        frozen = {}
+        for name, values in params.items():
+            if name not in names:
+                _fail("grain_force_params", dict(params), f"keys among grain_forces {names}")
+            if not isinstance(values, Mapping) or not all(_real(v) for v in values.values()):
+                _fail(f"grain_force_params[{name!r}]", values, "a mapping of constant names to finite numbers")
+            records[names.index(name)].constants(values)  # ValueError on an unknown constant
+            frozen[name] = types.MappingProxyType(dict(values))
+        object.__setattr__(self, "grain_force_params", types.MappingProxyType(frozen))
 
     @property
     def drag_law(self) -> DragLaw | None:
@@ -102,10 +139,31 @@ class FluidForceConfig:
 
     @property
     def enabled(self) -> tuple[str, ...]:
-        """Names of the active forces, the keys :func:`fesed.closures.fluid_forces` returns."""
+        """Names of the active forces, the keys :func:`fesed.closures.fluid_forces` returns: the active
+        built-ins in :data:`FORCE_NAMES` order, then ``grain_forces``."""
         on = {"drag": self.drag is not None, "lift": self.lift, "pressure": self.pressure_gradient,
               "buoyancy": self.buoyancy, "added_mass": self.added_mass, "lubrication": self.lubrication}
-        return tuple(k for k in FORCE_NAMES if on[k])
+        return tuple(k for k in FORCE_NAMES if on[k]) + tuple(grain_force(f).name for f in self.grain_forces)
+
+    @property
+    def grain_force_records(self) -> tuple[GrainForce, ...]:
+        """The active grain forces (all but the drag) as registry records, in ``enabled`` order."""
+        on = (self.lift, self.pressure_gradient, self.buoyancy, self.added_mass, self.lubrication)
+        builtin = tuple(BUILTIN_GRAIN_FORCES[k] for k, b in zip(FORCE_NAMES[1:], on) if b)
+        return builtin + tuple(grain_force(f) for f in self.grain_forces)
+
+    def grain_force_constants(self, force: GrainForce) -> np.ndarray:
+        """The constants array ``c`` of a grain force: a built-in's from this config's fields, a further
+        force's from its defaults with ``grain_force_params`` applied."""
+        if force.name in _BUILTIN_CONSTANTS:
+            values = [getattr(self, k) for k in _BUILTIN_CONSTANTS[force.name]]
+            flat = [float(c) for v in values for c in (v if isinstance(v, tuple) else (v,))]
+            return force.constants(dict(zip(force.param_names, flat)))
+        return force.constants(self.grain_force_params.get(force.name))
+
+    def needs(self, name: str) -> bool:
+        """Whether an active force reads the input ``name`` (e.g. "vorticity", "x"; GrainForce.needs)."""
+        return any(name in f.needs for f in self.grain_force_records)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> FluidForceConfig:
@@ -120,4 +178,6 @@ class FluidForceConfig:
             kw["drag"] = None
         if "gravity" in kw:
             kw["gravity"] = tuple(kw["gravity"])
+        if "grain_forces" in kw:
+            kw["grain_forces"] = tuple(kw["grain_forces"])
         return cls(**kw)

@@ -13,41 +13,10 @@ from collections.abc import Iterable, Mapping
 
 import numpy as np
 
-from fesed.closures import forces as fk
 from fesed.closures.config import FluidForceConfig
+from fesed.closures.grain_forces import GrainInputs, checked_array
 
 _EMPTY_1D = np.zeros(0)
-_EMPTY_2D = np.zeros((0, 3))
-
-
-def _array(name: str, a, shape: tuple[int, ...]) -> np.ndarray:
-    """a as a writeable C-contiguous float64 array of the given shape (a copy only where needed)."""
-    if a is None:
-        raise ValueError(f"fluid_forces: {name} is required by the active forces")
-    arr = np.ascontiguousarray(a, dtype=np.float64)
-    if arr.shape != shape:
-        raise ValueError(f"fluid_forces: {name} has shape {arr.shape}, expected {shape}")
-    return arr if arr.flags.writeable else arr.copy()
-
-
-def _needs(term: str, **inputs) -> None:
-    missing = [k for k, v in inputs.items() if v is None]
-    if missing:
-        raise ValueError(f"fluid_forces: the {term} force needs {', '.join(missing)}")
-
-
-def _walls(walls) -> tuple[np.ndarray, np.ndarray]:
-    """(points, unit normals), each (W, 3), from objects with .point and .normal (fesed.dem.PlaneWall)."""
-    pts = [getattr(w, "point", None) for w in walls]
-    nrm = [getattr(w, "normal", None) for w in walls]
-    if any(p is None for p in pts) or any(n is None for n in nrm):
-        raise ValueError("fluid_forces: each wall needs .point and .normal (e.g. fesed.dem.PlaneWall)")
-    points = np.array(pts, dtype=np.float64).reshape(-1, 3)
-    normals = np.array(nrm, dtype=np.float64).reshape(-1, 3)
-    length = np.linalg.norm(normals, axis=1)
-    if np.any(length == 0):
-        raise ValueError("fluid_forces: a wall normal is zero")
-    return points, np.ascontiguousarray(normals / length[:, None])
 
 
 def fluid_forces(config: FluidForceConfig, *, d, U_s, rho_f: float, mu_f: float, U_f=None, eps_f=None,
@@ -74,9 +43,9 @@ def fluid_forces(config: FluidForceConfig, *, d, U_s, rho_f: float, mu_f: float,
     """
     if not isinstance(config, FluidForceConfig):
         raise TypeError(f"fluid_forces: config must be a FluidForceConfig, not {type(config).__name__}")
-    U_s = _array("U_s", U_s, np.shape(U_s)[:1] + (3,))
+    U_s = checked_array("U_s", U_s, np.shape(U_s)[:1] + (3,))
     n = U_s.shape[0]
-    d = np.full(n, float(d)) if np.ndim(d) == 0 else _array("d", d, (n,))
+    d = np.full(n, float(d)) if np.ndim(d) == 0 else checked_array("d", d, (n,))
     if n and d.min() <= 0:
         raise ValueError("fluid_forces: the diameters d must be positive")
     rho_f, mu_f = float(rho_f), float(mu_f)
@@ -93,38 +62,21 @@ def fluid_forces(config: FluidForceConfig, *, d, U_s, rho_f: float, mu_f: float,
         return result[key]
 
     on = config.enabled
+    checked = {"d": d, "U_s": U_s, "rho_f": rho_f, "mu_f": mu_f}
     if "drag" in on or "lift" in on:
-        U_f = _array("U_f", U_f, (n, 3))
+        checked["U_f"] = checked_array("U_f", U_f, (n, 3))
     if "drag" in on:
-        eps_f = _array("eps_f", eps_f, (n,))
+        eps_f = checked["eps_f"] = checked_array("eps_f", eps_f, (n,))
         if n and not eps_f.min() > 0:
             raise ValueError(f"fluid_forces: eps_f must lie in (0, 1]; min is {eps_f.min()!r}")
         K = buffer("drag_coefficient", (n,)) if drag_coefficient else _EMPTY_1D
-        config.drag_law.apply(config.drag_constants(), d, U_s, U_f, eps_f, rho_f, mu_f, buffer("drag"), K)
-    if "lift" in on:
-        omega = _array("vorticity", vorticity, (n, 3))
-        fk.lift_kernel(float(config.lift_coefficient), d, U_s, U_f, omega, rho_f, mu_f, buffer("lift"))
-    if "pressure" in on:
-        if grad_p is None and grad_p_mean is None:
-            raise ValueError("fluid_forces: the pressure force needs grad_p or grad_p_mean (or both)")
-        gp = _EMPTY_2D if grad_p is None else _array("grad_p", grad_p, (n, 3))
-        gm = np.zeros(3) if grad_p_mean is None else _array("grad_p_mean", grad_p_mean, (3,))
-        fk.pressure_gradient_kernel(d, gp, gm, buffer("pressure"))
-    if "buoyancy" in on:
-        fk.buoyancy_kernel(d, rho_f, np.array(config.gravity), buffer("buoyancy"))
-    if "added_mass" in on:
-        _needs("added-mass", DU_f_Dt=DU_f_Dt, a_s=a_s)
-        c_a = float(config.added_mass_coefficient)
-        if rho_s is not None and n and c_a * rho_f / float(np.min(rho_s)) >= 1.0:
-            raise ValueError(f"fluid_forces: explicit added mass is unstable for C_a rho_f / rho_s = "
-                             f"{c_a * rho_f / float(np.min(rho_s)):.3g} >= 1")
-        fk.added_mass_kernel(c_a, d, _array("DU_f_Dt", DU_f_Dt, (n, 3)), _array("a_s", a_s, (n, 3)),
-                             rho_f, buffer("added_mass"))
-    if "lubrication" in on:
-        points, normals = _walls(walls)
-        fk.lubrication_kernel(d, _array("x", x, (n, 3)), U_s, mu_f, points, normals,
-                              float(config.lubrication_gap_min), float(config.lubrication_gap_max),
-                              buffer("lubrication"))
+        config.drag_law.apply(config.drag_constants(), d, U_s, checked["U_f"], eps_f, rho_f, mu_f,
+                              buffer("drag"), K)
+    grains = GrainInputs(n, dict(U_f=U_f, eps_f=eps_f, grad_p=grad_p, grad_p_mean=grad_p_mean,
+                                 vorticity=vorticity, DU_f_Dt=DU_f_Dt, a_s=a_s, x=x, rho_s=rho_s,
+                                 walls=walls), checked)
+    for force in config.grain_force_records:  # the registered forces (fesed.closures.grain_forces)
+        force.fn(grains, config.grain_force_constants(force), buffer(force.name))
     return result
 
 

@@ -183,7 +183,8 @@ class Averager:
     vector_axes: particle axes of the vector components (see the module docstring).
     petsc_options: options of the prefix ``fesed_averaging_`` (keys without it); the command line wins.
 
-    Attributes: ``eps_s, eps_f, flux, U_s, force, source`` (the output Functions), ``n_capped``,
+    Attributes: ``eps_s, eps_f, flux, U_s, force, source`` (the output Functions; ``beta, beta_U_s``
+    those of :meth:`drag_fields`), ``n_capped``,
     ``m`` (int phi_i dx of the owned DOFs, folded onto the periodic masters), ``dof_weights``,
     ``timings`` (seconds per phase, summed; reset freely), ``iterations`` (KSP iterations, summed).
     """
@@ -236,6 +237,8 @@ class Averager:
         names = ("eps_s", "eps_f", "eps_s_U_s", "U_s", "f_p_density", "F_fp")
         self.eps_s, self.eps_f, self.flux, self.U_s, self.force, self.source = (
             fem.Function(V if i < 2 else self.V_vector, name=n) for i, n in enumerate(names))
+        self.beta = fem.Function(V, name="beta")                         # drag_fields' [kg/(m^3 s)]
+        self.beta_U_s = fem.Function(self.V_vector, name="beta_U_s")     # and [kg/(m^2 s^2)]
         self.timings["setup"] = time.perf_counter() - t0
 
     def _build_operators(self):
@@ -447,6 +450,18 @@ class Averager:
         res.capped_volume = self._cap_and_store(phi[:, 0])
         res.n_capped = self.n_capped
         return res
+
+    def drag_fields(self, x, K, U_s) -> tuple[fem.Function, fem.Function]:
+        """The semi-implicit drag's fields (fesed.coupling.loop, module docstring) from one deposit and one
+        filter pass: beta, the density of the grains' drag coefficients K (N,) [kg/s] ([kg/(m^3 s)]: A_t
+        int beta dx = sum_p K_p), and beta U_s, that of K_p U_s,p for the velocities U_s (N, 3) [m/s]
+        ([kg/(m^2 s^2)], vector axes), both to round-off. The Averager's Functions ``beta`` and
+        ``beta_U_s``, overwritten by the next call; collective."""
+        loc = self.locate(x)
+        phi = self._average(loc, np.column_stack([K, K[:, None] * self._components(U_s)]))
+        self._store(self.beta, phi[:, :1])
+        self._store(self.beta_U_s, phi[:, 1:])
+        return self.beta, self.beta_U_s
 
     def integral(self, f: fem.Function) -> np.ndarray:
         """A_t int f_k dx per component, for f on V or V_vector (sum of m_i f_i: exact); collective."""

@@ -74,13 +74,14 @@ def test_dispersion_restarts_bit_for_bit():
 def test_a_fluid_without_turbulence_is_refused():
     from fesed.coupling.loop import CoupledSimulation
 
-    class WithoutTurbulence:  # the column, less its turbulence_at_particles (as the LES channel)
+    from fesed.coupling.protocol import TURBULENCE
+
+    class WithoutTurbulence:  # the column, not declaring its turbulence (as the LES channel)
         def __init__(self, fluid):
             self._fluid = fluid
+            self.capabilities = fluid.capabilities - {TURBULENCE}
 
         def __getattr__(self, name):
-            if name == "turbulence_at_particles":
-                raise AttributeError(name)
             return getattr(self._fluid, name)
 
     sim = suspension("laminar", False)

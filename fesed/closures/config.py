@@ -127,6 +127,17 @@ class FluidForceConfig:
             records[names.index(name)].constants(values)  # ValueError on an unknown constant
             frozen[name] = types.MappingProxyType(dict(values))
         object.__setattr__(self, "grain_force_params", types.MappingProxyType(frozen))
+        # the plan of fluid_forces, resolved once (a force re-registered later is not picked up): the
+        # active grain forces and their constants (read-only arrays), and the names of all active forces
+        on = (self.lift, self.pressure_gradient, self.buoyancy, self.added_mass, self.lubrication)
+        plan = tuple(BUILTIN_GRAIN_FORCES[k] for k, b in zip(FORCE_NAMES[1:], on) if b) + tuple(records)
+        constants = tuple(self._constants_of(f) for f in plan)
+        for c in constants:
+            c.flags.writeable = False
+        object.__setattr__(self, "_plan", plan)
+        object.__setattr__(self, "_plan_constants", dict(zip((f.name for f in plan), constants)))
+        drag = ("drag",) if self.drag is not None else ()
+        object.__setattr__(self, "_enabled", drag + tuple(f.name for f in plan))
 
     @property
     def drag_law(self) -> DragLaw | None:
@@ -141,20 +152,21 @@ class FluidForceConfig:
     def enabled(self) -> tuple[str, ...]:
         """Names of the active forces, the keys :func:`fesed.closures.fluid_forces` returns: the active
         built-ins in :data:`FORCE_NAMES` order, then ``grain_forces``."""
-        on = {"drag": self.drag is not None, "lift": self.lift, "pressure": self.pressure_gradient,
-              "buoyancy": self.buoyancy, "added_mass": self.added_mass, "lubrication": self.lubrication}
-        return tuple(k for k in FORCE_NAMES if on[k]) + tuple(grain_force(f).name for f in self.grain_forces)
+        return self._enabled
 
     @property
     def grain_force_records(self) -> tuple[GrainForce, ...]:
-        """The active grain forces (all but the drag) as registry records, in ``enabled`` order."""
-        on = (self.lift, self.pressure_gradient, self.buoyancy, self.added_mass, self.lubrication)
-        builtin = tuple(BUILTIN_GRAIN_FORCES[k] for k, b in zip(FORCE_NAMES[1:], on) if b)
-        return builtin + tuple(grain_force(f) for f in self.grain_forces)
+        """The active grain forces (all but the drag) as registry records, in ``enabled`` order (resolved
+        when the config was made)."""
+        return self._plan
 
     def grain_force_constants(self, force: GrainForce) -> np.ndarray:
-        """The constants array ``c`` of a grain force: a built-in's from this config's fields, a further
-        force's from its defaults with ``grain_force_params`` applied."""
+        """The constants array ``c`` of an active grain force (read-only): a built-in's from this config's
+        fields, a further force's from its defaults with ``grain_force_params`` applied."""
+        c = self._plan_constants.get(force.name)
+        return self._constants_of(force) if c is None else c
+
+    def _constants_of(self, force: GrainForce) -> np.ndarray:
         if force.name in _BUILTIN_CONSTANTS:
             values = [getattr(self, k) for k in _BUILTIN_CONSTANTS[force.name]]
             flat = [float(c) for v in values for c in (v if isinstance(v, tuple) else (v,))]

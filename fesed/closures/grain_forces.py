@@ -73,16 +73,16 @@ class GrainInputs:
         return name in self._checked or self._raw.get(name) is not None
 
     def __getitem__(self, name: str):
-        if name in self._checked:
+        try:
             return self._checked[name]
+        except KeyError:
+            pass
         if name in SCALAR_INPUTS:
             return self._raw.get(name)
-        try:
-            shape = tuple(self.n if s == "n" else s for s in INPUT_SHAPES[name])
-        except KeyError:
-            raise KeyError(f"GrainInputs: no input {name!r}; known: {sorted(INPUT_SHAPES) + list(SCALAR_INPUTS)}"
-                           ) from None
-        arr = checked_array(name, self._raw.get(name), shape)
+        spec = INPUT_SHAPES.get(name)
+        if spec is None:
+            raise KeyError(f"GrainInputs: no input {name!r}; known: {sorted(INPUT_SHAPES) + list(SCALAR_INPUTS)}")
+        arr = checked_array(name, self._raw.get(name), (self.n,) + spec[1:] if spec[0] == "n" else spec)
         self._checked[name] = arr
         return arr
 

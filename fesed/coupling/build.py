@@ -17,7 +17,9 @@ import numpy as np
 
 from fesed.closures import FluidForceConfig
 from fesed.column import ColumnConfig, ColumnSolver
-from fesed.coupling.loop import ChannelFluid, ColumnFluid, CoupledSimulation, CouplingConfig
+from fesed.coupling.config import CouplingConfig
+from fesed.coupling.fluids import ChannelFluid, ColumnFluid
+from fesed.coupling.loop import CoupledSimulation
 from fesed.dem import DEM, ContactParams, PlaneWall, lattice_positions
 
 G = (0.0, -9.81, 0.0)

@@ -16,8 +16,9 @@ class CouplingConfig:
 
     forces: the fluid forces on the grains (drag law, lift, pressure, buoyancy, ...).
     averaging: the diffusion averaging (None: bandwidth 6 d_max, SediFoam's choice).
-    feedback: names of the forces returned to the fluid (None: by the fluid's pressure model, see the
-        module docstring); must be active in ``forces``.
+    feedback: names of the forces returned to the fluid (None: every active force, registered grain forces
+        included, but those the fluid's pressure model already holds: pressure gradient and buoyancy in
+        model A, buoyancy in model B; fesed.coupling.loop); must be active in ``forces``.
     threads: Numba threads of the locate / evaluate kernels, set at every step (None: leave Numba's
         setting); 1 is fastest below a few thousand grains, where waking a thread pool costs more than
         the work (milliseconds on a loaded machine).

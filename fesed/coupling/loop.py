@@ -190,7 +190,7 @@ class CoupledSimulation:
             K, U_s = self._drag_coefficients(loc), dem.v.copy()
         with self._timer("average"):
             self.fields = self.averager.average(loc, dem.radius, velocity=dem.v, force=self.feedback_force())
-            if implicit:  # beta and beta U_s (module docstring)
+            if implicit:  # beta and beta U_s (fesed.coupling.implicit_drag)
                 self.beta, self.beta_U_s = self.averager.drag_fields(loc, K, U_s)
         with self._timer("fluid"):
             fluid.set_particle_fields(self.fields)

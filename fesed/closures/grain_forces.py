@@ -16,7 +16,9 @@ step), from Python, for each active force:
 
 The per-grain work is NumPy code or a Numba kernel that ``fn`` calls: the built-ins are two-line
 wrappers of the Numba kernels of :mod:`fesed.closures.forces`, so no Python object enters an inner loop
-(the Python cost is one call per force and step, microseconds; benchmarks/grain_force_registry.py).
+(the Python cost is one call per force and step; the default forces measured against the driver before
+the registry, in one process: +6 us per call at 100 grains (31 vs 25 us), equal at 10^4 (806 vs 807 us),
++1 % at 10^5 (8.33 vs 8.23 ms); benchmarks/grain_force_registry.py).
 ``needs`` names the inputs the force reads: the coupling evaluates the vorticity only if an active force
 needs it, and gives the grain positions ``x`` only to forces that need them.
 

@@ -39,7 +39,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from fesed.coupling.locate import PARALLEL_MIN, Location, _inverse, _q1_map
+from fesed.coupling.locate import PARALLEL_MIN, Location, invert_matrix, q1_map
 from fesed import dolfinx_compat as compat
 from fesed.coupling.mesh_data import MeshData, SpaceData
 
@@ -277,8 +277,8 @@ def _evaluate_block(start, stop, cells, X, want_val, want_grad, affine, K, cell_
                     for d in range(tdim):
                         Kp[a, d] = K[c, a, d]
             else:
-                _q1_map(cell_x[c], ref, X[p], xo, J)
-                _inverse(J, Kp)
+                q1_map(cell_x[c], ref, X[p], xo, J)
+                invert_matrix(J, Kp)
             for k in range(ncomp):
                 for d in range(tdim):
                     s = 0.0

@@ -490,7 +490,7 @@ def _locate_structured_block(start, stop, xm, ok, edges, nedge, uniform, inv_h, 
 
 
 @numba.njit(**NB)
-def _q1_map(cx, ref, Xp, xo, J):
+def q1_map(cx, ref, Xp, xo, J):
     """x(X) and J(X) = dx/dX of a multilinear cell with vertex coordinates cx (nv, gdim)."""
     nv = cx.shape[0]
     tdim = ref.shape[1]
@@ -517,7 +517,7 @@ def _q1_map(cx, ref, Xp, xo, J):
 
 
 @numba.njit(**NB)
-def _inverse(J, K):
+def invert_matrix(J, K):
     """K = J^-1 for 1x1, 2x2, 3x3; returns det J."""
     n = J.shape[0]
     if n == 1:
@@ -579,8 +579,8 @@ def _pull_back_block(start, stop, xm, cells, cell_x, ref, x0, K, affine, X):
         if not affine[c]:
             conv = False
             for it in range(30):
-                _q1_map(cell_x[c], ref, Xp, xo, J)
-                _inverse(J, Kp)
+                q1_map(cell_x[c], ref, Xp, xo, J)
+                invert_matrix(J, Kp)
                 dn = 0.0
                 for a in range(gdim):
                     d = 0.0

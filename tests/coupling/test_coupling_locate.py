@@ -180,12 +180,12 @@ def test_coupling_unstructured_mesh_uses_tree():
     got = loc.locate(pts)
     assert got.n_outside == 0
     # Newton pull-back: the reference point maps back onto the particle
-    from fesed.coupling.locate import _q1_map
+    from fesed.coupling.locate import q1_map
 
     for i in range(0, 2000, 97):
         c = got.cells[i]
         xo, J = np.empty(3), np.empty((3, 3))
-        _q1_map(md.cell_x[c], md.ref_vertices, got.X[i], xo, J)
+        q1_map(md.cell_x[c], md.ref_vertices, got.X[i], xo, J)
         np.testing.assert_allclose(xo, pts[i], rtol=0, atol=1e-14)
     assert pull_back(md, got.cells, pts, np.empty((2000, 3))) == 0
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Mapping, Optional, Union
 
 from fesed.column.closures import check_coefficients, closure_names
+from fesed.fluid.momentum_terms import check_term_names
 
 #: the built-in closures (fesed.column.builtin_closures); ``closure_names()`` lists every registered one
 CLOSURES = ("laminar", "k-omega", "spalart-allmaras", "mixing-length")
@@ -43,6 +44,9 @@ class ColumnConfig:
     #: beta0, beta_star, sigma, sigma_star, sigma_do, c_lim, alpha0, r_beta, r_k, r_omega), SA cb1, sigma,
     #: cb2, kappa, cw2, cw3, cv1, c2, c3 (all dimensionless, > 0); mixing length: kappa, a_plus, lm_max
     closure_coefficients: Mapping[str, float] = field(default_factory=dict)
+    #: names of registered momentum terms added to the column's momentum equation
+    #: (fesed.fluid.momentum_terms.register_momentum_term, e.g. in a file given to fesed run --plugin)
+    extra_terms: tuple[str, ...] = ()
     u1: float = 1.06                 #: first-harmonic free-stream amplitude [m/s] (eq. 12)
     u2: float = 0.22                 #: second-harmonic amplitude [m/s] (eq. 12)
     period: Optional[float] = 5.0    #: wave period T [s]; None: driven by dpdx instead
@@ -109,6 +113,7 @@ class ColumnConfig:
             _fail("quadrature_degree", self.quadrature_degree, "an integer, 2 <= quadrature_degree <= 30")
         _positive(self, "nu")
         _positive(self, "rho")
+        check_term_names("ColumnConfig", self.extra_terms)
         if self.closure not in closure_names():
             _fail("closure", self.closure, " | ".join(closure_names()))
         if not isinstance(self.closure_coefficients, Mapping):

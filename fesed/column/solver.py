@@ -51,6 +51,7 @@ from fesed.forms.time import bdf_coefficients, bdf_derivative
 from fesed.column.builtin_closures import k_omega_coefficients
 from fesed.column.closures import ClosureInputs, get_closure
 from fesed.forms.terms import MomentumTermInputs, check_terms, extra_sources
+from fesed.fluid.momentum_terms import named_terms
 
 
 
@@ -96,7 +97,7 @@ class ColumnSolver:
                  extra_terms=None):
         self.config = cfg = config
         self.implicit_drag = bool(implicit_drag)
-        self.extra_terms = check_terms(extra_terms)
+        self.extra_terms = check_terms(named_terms(cfg.extra_terms, extra_terms))
         if cfg.closure == "k-omega" and cfg.drag_damping and not self.implicit_drag:
             raise ValueError("ColumnConfig.drag_damping = True needs the drag coefficient field beta: build "
                              "ColumnSolver(..., implicit_drag=True) ([coupling] implicit_drag = true)")

@@ -18,6 +18,7 @@ from mpi4py import MPI
 import numpy as np
 
 from fesed.fluid.analytic import stokes_layer
+from fesed.fluid.momentum_terms import named_terms
 from fesed.fluid.config import ChannelConfig, OscillatoryForcing
 from fesed.fluid.control import FreeStreamControl
 from fesed.fluid.mesh import build_channel
@@ -59,7 +60,8 @@ class VANSChannel:
             body_force = FreeStreamControl(config.forcing)
         self.body_force = body_force  # t -> f_x [m/s^2] (the grains' mean pressure gradient uses it too)
         self.solver = VANSSolver(self.domain, config.fluid, body_force=body_force, eps_f=eps_f,
-                                 particle_flux=particle_flux, force=force, extra_terms=extra_terms)
+                                 particle_flux=particle_flux, force=force,
+                                 extra_terms=named_terms(config.extra_terms, extra_terms))
         self.averager = HorizontalAverager(self.domain)
         fields = {"ux": self.solver.u[0]}
         if self.solver.eps_f is not None:

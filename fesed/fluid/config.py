@@ -254,8 +254,14 @@ class ChannelConfig:
                           "boundaries no-slip but a flat top; nx, ny, nz only describe it: the bed cell "
                           "reported is height / ny); None: the built box",
                           None, None, None)
+    extra_terms: tuple[str, ...] = _p("names of registered momentum terms added to eq. 2b "
+                                      "(fesed.fluid.momentum_terms.register_momentum_term, e.g. in a file "
+                                      "given to fesed run --plugin)", None, None, ())
 
     def __post_init__(self):
+        from fesed.fluid.momentum_terms import check_term_names
+
+        check_term_names("ChannelConfig", self.extra_terms)
         names = ("length", "height") + (("depth",) if self.depth is not None else ())
         _check_positive(self, *names)
         for name in ("nx", "ny", "nz"):

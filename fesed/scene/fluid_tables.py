@@ -63,6 +63,10 @@ _COLUMN_METADATA: dict[str, dict[str, Any]] = {
         "{}: the published values)",
         "units": "1",
     },
+    "extra_terms": {
+        "doc": "names of registered momentum terms added to the column's momentum equation "
+        "(fesed.fluid.momentum_terms.register_momentum_term, e.g. in a file given to fesed run --plugin)",
+    },
     "t0": {"doc": "initial time", "units": "s"},
     "start": {
         "doc": "initial state: auto (laminar-periodic with the wave, else rest), laminar-periodic (the exact "

@@ -47,6 +47,8 @@ def scene_type(tp: Any) -> Any:
         return None
     if base in (float, int, bool, str):
         return base | None if optional else base
+    if get_origin(base) is tuple and get_args(base) in ((str, Ellipsis), (float, Ellipsis)):
+        return base  # a list of names or numbers (e.g. extra_terms)
     if get_origin(base) in (collections.abc.Mapping, dict):
         item = get_args(base)[1] if get_args(base) else Any
         inner = scene_type(item) if get_origin(item) in (collections.abc.Mapping, dict) else Scalar

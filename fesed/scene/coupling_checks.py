@@ -35,7 +35,7 @@ def check_coupling(scene) -> list[str]:
             f"(laws: {', '.join(names)})"
         )
     closure = _check_closure_coefficients(c, DRAG_LAWS)
-    errs += closure
+    errs += closure + _check_grain_forces(c)
     height = dom.hi[1] - dom.lo[1]
     if c.bandwidth is not None and not c.bandwidth <= height:
         # the filter (eq. 10-11) spreads each grain over ~b: wider than the water depth it leaves a uniform
@@ -120,6 +120,33 @@ def check_coupling(scene) -> list[str]:
     if every is not None and every < dt_f * (1 - 1e-9):
         errs.append(out_of_range("sheetflow.sample_every", scene.sheetflow.sample_every, Interval(dt_f), "s",
                                  f"samples come at fluid steps (fluid.{mode}.dt)"))
+    return errs
+
+
+def _check_grain_forces(c) -> list[str]:
+    """coupling.grain_forces: registered, not built in, distinct; their constants known by name."""
+    from fesed.closures.grain_forces import BUILTIN_GRAIN_FORCES, GRAIN_FORCES, RESERVED
+
+    errs, extra = [], [n for n in GRAIN_FORCES if n not in BUILTIN_GRAIN_FORCES]
+    for name in c.grain_forces:
+        if name in BUILTIN_GRAIN_FORCES or name in RESERVED:
+            errs.append(f"coupling.grain_forces: {name!r} is built in; switch it with its own coupling key")
+        elif name not in GRAIN_FORCES:
+            errs.append(f"coupling.grain_forces: {name!r} is not a registered grain force (registered: "
+                        f"{', '.join(extra) or 'none yet'}; register one with "
+                        "fesed.closures.register_grain_force, e.g. from a file given to fesed run --plugin)")
+        elif list(c.grain_forces).count(name) > 1:
+            errs.append(f"coupling.grain_forces: {name!r} is given twice")
+    for name, values in c.grain_force_params.items():
+        if name not in c.grain_forces:
+            errs.append(f"coupling.grain_force_params.{name}: {name!r} is not in coupling.grain_forces "
+                        f"({list(c.grain_forces)})")
+        elif name in GRAIN_FORCES:
+            known = [k for k, _ in GRAIN_FORCES[name].params]
+            for key in values:
+                if key not in known:
+                    errs.append(f"unknown constant 'coupling.grain_force_params.{name}.{key}' (constants of "
+                                f"{name}: {', '.join(known) or 'none'})")
     return errs
 
 

@@ -56,6 +56,15 @@ class Coupling:
     lubrication_gap_max: float = param(
         "gap over d beyond which there is no lubrication force (above coupling.lubrication_gap_min)", "1",
         default=FORCE_DEFAULTS["lubrication_gap_max"], gt=0)
+    grain_forces: tuple[str, ...] = param(
+        "further fluid forces on the grains, by name: forces registered with "
+        "fesed.closures.register_grain_force (e.g. in a file given to fesed run --plugin), computed after "
+        "the built-ins (which have their own switches above) and fed back to the fluid",
+        default=())
+    grain_force_params: dict[str, dict[str, float]] = param(
+        "overrides of the further grain forces' constants, by force name then constant name "
+        "([coupling.grain_force_params.NAME]; units as the force declares them)",
+        default_factory=dict)
     bandwidth: float | None = param(
         "averaging bandwidth b (diffusion filter to tau = b^2/4)", "m", default=None, ge=0,
         derived="6 x largest diameter (SediFoam)",

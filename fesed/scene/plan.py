@@ -199,6 +199,8 @@ def coupling_config(scene: Scene):
         lubrication=c.lubrication,
         lubrication_gap_min=c.lubrication_gap_min,
         lubrication_gap_max=c.lubrication_gap_max,
+        grain_forces=tuple(c.grain_forces),
+        grain_force_params={k: dict(v) for k, v in c.grain_force_params.items()},
     )
     avg = AveragingParams(bandwidth=c.bandwidth, steps=c.averaging_steps, cap=c.eps_s_cap)
     dispersion = (TurbulentDispersion(time_scale=c.dispersion_time_scale, seed=c.dispersion_seed)

@@ -40,7 +40,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 COUPLING = ("locate", "average", "fluid", "evaluate", "forces", "dem")
-DEM_PHASES = {"compute": ("integrate", "neighbor", "force", "wall"), "exchange": ("ghosts", "halo"),
+DEM_TIMER_GROUPS = {"compute": ("integrate", "neighbor", "force", "wall"), "exchange": ("ghosts", "halo"),
               "migration": ("migrate",), "sync": ("sync",)}
 
 
@@ -94,7 +94,7 @@ def run_once(tree: str, path: str | None, nranks: int, threads: int, args, out: 
     mpi = s.get("mpi")
     if mpi:
         rec["dem_per_rank_s"] = [{name: sum(r["timers_s"].get(k, 0.0) for k in keys)
-                                  for name, keys in DEM_PHASES.items()} for r in mpi["per_rank"]]
+                                  for name, keys in DEM_TIMER_GROUPS.items()} for r in mpi["per_rank"]]
         rec["particles_per_rank"] = [r["particles"] for r in mpi["per_rank"]]
         rec["migrated"] = mpi["migrated"]
     return rec

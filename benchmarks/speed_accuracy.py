@@ -249,7 +249,7 @@ def run_sheet(sets: list[str], t_end: float = SHEET_T_END) -> dict:
     """sheetflow-mini from its settled bed to ``t_end``: the grains' transport rate q = sum_p V_p u_p,x / A
     (the mobile grains) and the mean x velocity of the mobile grains above y_bed - d, both averaged over
     the last fifth of the run, and the column velocity u(y) at t_end on 301 heights."""
-    from fesed.sheetflow.output import column_profiles
+    from fesed.sheetflow.sampling import column_profiles
 
     bed = sheet_bed()
     scene, sim = build("sheetflow-mini", [f"run.t_end={t_end!r}", *sets], particles=bed.particles())

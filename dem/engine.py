@@ -37,7 +37,7 @@ _EMPTY3 = np.zeros((0, 3))
 COMPILED_LOOP_MAX_N = 5000
 # "loop": the steps run inside one compiled loop (ghost refresh, forces, kicks, not split into phases);
 # DEM.profile = True runs the Python loop instead, which times each phase apart.
-PHASES = ("integrate", "neighbor", "ghosts", "force", "wall", "loop")
+DEM_TIMERS = ("integrate", "neighbor", "ghosts", "force", "wall", "loop")
 # Chunks of the pair kernel in the reproducible mode, whatever the thread count: each chunk sums into its
 # own buffer and the buffers are added in chunk order, so 1..REPRODUCIBLE_CHUNKS threads give the same bits.
 REPRODUCIBLE_CHUNKS = 4
@@ -146,7 +146,7 @@ class DEM:
         self.rebuilds = 0
         self._rowbuf = np.zeros(0, np.int32)
         self._rows_at = -1  # value of rebuilds when _rowbuf was derived from the list
-        self.timers = {p: 0.0 for p in PHASES}
+        self.timers = {p: 0.0 for p in DEM_TIMERS}
         self._rebuild()
         # The set-up force call of the first half kick, as LAMMPS's: pair and wall contacts, with the
         # tangential history not advanced (dt = 0), so that a contact present at t = 0 pushes with the

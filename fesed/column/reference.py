@@ -6,11 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-
-def free_stream(t, u1: float, u2: float, period: float):
-    """u_inf(t) = u1 sin(w t) - u2 cos(2 w t) [m/s] (eq. 12 of the paper), w = 2 pi / period."""
-    w = 2.0 * math.pi / period
-    return u1 * np.sin(w * np.asarray(t)) - u2 * np.cos(2.0 * w * np.asarray(t))
+from fesed.fluid.wave import free_stream, free_stream_harmonics  # noqa: F401 - free_stream: fesed.column's
 
 
 def stokes_layer(y, t, *, nu: float, H: float, u1: float, u2: float, period: float):
@@ -25,7 +21,7 @@ def stokes_layer(y, t, *, nu: float, H: float, u1: float, u2: float, period: flo
     t = np.asarray(t, dtype=float)
     w = 2.0 * math.pi / period
     u = np.zeros(np.broadcast(y, t).shape)
-    for amp, n in ((-1j * u1, 1), (-u2 + 0j, 2)):
+    for n, amp in free_stream_harmonics(u1, u2):
         if amp == 0:
             continue
         lam = np.sqrt(1j * n * w / nu)

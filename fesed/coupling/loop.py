@@ -109,7 +109,7 @@ from fesed.coupling.locate import locator_for_domain, make_locator
 from fesed.runs.outside import POLICIES as OUTSIDE_POLICIES
 from fesed.runs.outside import OutsidePolicy
 
-PHASES = ("locate", "average", "fluid", "evaluate", "forces", "dem")
+COUPLING_TIMERS = ("locate", "average", "fluid", "evaluate", "forces", "dem")  # timed sections of a coupling step
 
 
 @dataclass(frozen=True)
@@ -277,7 +277,7 @@ class CoupledSimulation:
             self.averager.particle_comm = self.comm
         self.forces: dict[str, np.ndarray] = {}
         self.fields: AveragedFields | None = None
-        self.timings = {p: 0.0 for p in PHASES}
+        self.timings = {p: 0.0 for p in COUPLING_TIMERS}
         self.steps = self.n_capped_steps = self.n_outside = 0
         self.first_capped: dict | None = None  # fesed.runs.stability report of the first eps_s above the cap
         self.capped_volume = 0.0
@@ -573,7 +573,7 @@ class CoupledSimulation:
         total = sum(self.timings.values())
         out = dict(self.timings)
         out["total"] = total
-        out.update({f"{p}_share": (self.timings[p] / total if total else 0.0) for p in PHASES})
+        out.update({f"{p}_share": (self.timings[p] / total if total else 0.0) for p in COUPLING_TIMERS})
         return out
 
     def summary(self) -> str:

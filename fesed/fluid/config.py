@@ -14,6 +14,8 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from fesed.fluid.wave import free_stream, free_stream_harmonics
+
 CELL_TYPES_2D = ("triangle", "quadrilateral")
 CELL_TYPES_3D = ("tetrahedron", "hexahedron")
 SCHEMES = ("ipcs", "coupled")
@@ -85,8 +87,7 @@ class OscillatoryForcing:
 
     def u_inf(self, t: float) -> float:
         """Free-stream velocity [m/s] at time t [s]."""
-        w = self.omega
-        return self.u1 * math.sin(w * t) - self.u2 * math.cos(2 * w * t)
+        return free_stream(t, self.u1, self.u2, self.period)
 
     def f_x(self, t: float) -> float:
         """Body force per unit mass [m/s^2] at time t [s]: d u_inf / dt."""
@@ -95,7 +96,7 @@ class OscillatoryForcing:
 
     def harmonics(self) -> list[tuple[int, complex]]:
         """u_inf(t) = Re sum_m A_m exp(i m w t): the pairs (m, A_m)."""
-        return [(1, -1j * self.u1), (2, complex(-self.u2))]
+        return free_stream_harmonics(self.u1, self.u2)
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
-PHASES = tuple(k / 8 for k in range(8))
+#: t/T of the profile panels of the fluid-only plots (eighths of the wave period)
+WAVE_PLOT_PHASES = tuple(k / 8 for k in range(8))
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
@@ -33,7 +34,8 @@ def _save(fig: Figure, path: str | Path) -> Path:
     return path
 
 
-def phase_indices(t: np.ndarray, period: float, t0: float = 0.0, phases=PHASES) -> list[tuple[float, int]]:
+def phase_indices(t: np.ndarray, period: float, t0: float = 0.0,
+                  phases=WAVE_PLOT_PHASES) -> list[tuple[float, int]]:
     """(phase, output index) of the outputs nearest t/T = phase in the last full period of ``t``.
 
     The last period ends at the last output; where the run is shorter than a period, the phases from the
@@ -62,7 +64,7 @@ def plot_stokes_layer(
     path: str | Path,
     *,
     title: str = "",
-    phases=PHASES,
+    phases=WAVE_PLOT_PHASES,
     depth_in_deltas: float = 7.0,
 ) -> Path:
     """Computed (markers) and analytic (lines) u_x(y) at the phases of the last period, and the error.

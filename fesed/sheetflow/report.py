@@ -1,6 +1,6 @@
 """``fesed report RUN_DIR``: a markdown validation report of a sheet-flow run against the seed paper.
 
-Everything is recomputed from the run's saved files (``fesed.sheetflow.output``): ``transport.csv`` (net
+Everything is recomputed from the run's saved files (``fesed.sheetflow.writers``): ``transport.csv`` (net
 transport rate, phases of the peak and trough), ``profiles.npz`` (y_s at the phases), ``micro_<phase>.npz``
 (PDF peaks, coordination number of the sheet-flow layer) and ``sheetflow.json`` or ``summary.json`` (the
 run's period, grain diameter, bed height, phases); missing figures are redrawn. The table, one row per
@@ -19,7 +19,7 @@ paper value, gives the paper's value, this run's, their difference and a verdict
   is listed for reference;
 - the mean coordination number of the grains in the sheet-flow layer at t/T = 0.21 above 1 (section 4.2:
   the two-fluid models' binary collisions assume CN = 1); the layer: the grains below y_s moving at
-  least 0.1 x the column-top speed (``fesed.sheetflow.output.sheet_layer_cn``).
+  least 0.1 x the column-top speed (``fesed.sheetflow.analysis.sheet_layer_cn``).
 
 Output: ``RUN_DIR/report.md``. :class:`ReportError` where RUN_DIR has no sheet-flow outputs.
 """
@@ -31,6 +31,9 @@ import math
 from pathlib import Path
 
 import numpy as np
+
+from fesed.sheetflow.analysis import (MOVING_FRACTION, micro_statistics, net_transport, peak_and_trough,
+                                      sheet_flow_height, sheet_layer_cn)
 
 CASES = {
     "medium": {"diameter_m": 0.27e-3, "measured": 56e-6, "sedifoam": 53e-6},
@@ -68,8 +71,6 @@ def load_run(run_dir) -> dict:
     ``transport`` (transport.csv columns), ``profiles`` (profiles.npz), ``micro`` {tag: micro npz},
     ``micro_stats`` {tag: PDFs and peaks recomputed from the pooled values}, ``net`` (net transport
     recomputed), ``net_rate``, ``wave``, ``case`` and ``reference_net_rate`` (the nearer paper case)."""
-    from fesed.sheetflow.output import micro_statistics, net_transport
-
     run = Path(run_dir)
     if not run.is_dir():
         raise ReportError(f"{run} is not a folder (expected the output folder of a sheet-flow run)")
@@ -130,8 +131,6 @@ def _fmt(x, spec=".3g", unit=""):
 def comparison_rows(data: dict) -> list[dict]:
     """The table of the module docstring; each row has the paper's value, the run's (numbers where there
     is one, else None), the difference and the verdict as text."""
-    from fesed.sheetflow.output import MOVING_FRACTION, peak_and_trough, sheet_flow_height, sheet_layer_cn
-
     info, tr, net = data["info"], data["transport"], data["net"]
     T, spin = float(info["period_s"]), int(info["spin_up_periods"])
     case = CASES[data["case"]]
@@ -268,7 +267,7 @@ def write_report(run_dir) -> Path:
     lines += ["Definitions: q = integral of eps_s U_f,x dy from the domain bottom to y_s, the lowest height "
               "above the dense bed where eps_s < 0.08 (eq. 14); profiles and micromechanics averaged over "
               "the periods after spin-up at the coupling step nearest each phase (see "
-              "`fesed.sheetflow.output`).", "", "## Figures", ""]
+              "`fesed.sheetflow.analysis`).", "", "## Figures", ""]
     for number, name in FIGURES.items():
         if name in plots:
             lines += [f"### Figure {number}", "", f"![figure {number}]({name})", ""]

@@ -4,7 +4,7 @@
 Order in the run: :class:`SheetFlowRun` builds or loads the settled bed (:mod:`fesed.sheetflow.bed`,
 cached per ``particles.bed.cache``: a folder, "run" = the output folder, or "off") before the simulation
 exists; its particles become the DEM's; :meth:`SheetFlowRun.attach` then builds the recorder
-(``fesed.sheetflow.output.SheetFlowRecorder``: transport rate of eq. 14, profiles and micromechanics at
+(``fesed.sheetflow.recorder.SheetFlowRecorder``: transport rate of eq. 14, profiles and micromechanics at
 ``sheetflow.phases``) on the new simulation before the first step, so the settled bed at t0 is sampled too;
 :meth:`after_step` runs after every coupling step; :meth:`finish` returns the summary entries: ``bed`` (the
 bed: counts, y_bed, settling record, cache file), ``grains`` (:func:`grain_checks`) and the recorder's
@@ -23,18 +23,13 @@ from pathlib import Path
 import numpy as np
 
 from fesed import parallel
+from fesed.fluid.wave import free_stream
 from fesed.sheetflow.bed import Bed, scene_bed
 
 
 def is_sheetflow(scene) -> bool:
     """Whether a scene has a sheet-flow bed."""
     return scene.particles is not None and scene.particles.bed is not None
-
-
-def free_stream(t: float, u1: float, u2: float, period: float) -> float:
-    """u_inf(t) = u1 sin(w t) - u2 cos(2 w t), w = 2 pi / T [m/s] (eq. 12)."""
-    w = 2.0 * math.pi / period
-    return u1 * math.sin(w * t) - u2 * math.cos(2.0 * w * t)
 
 
 def grain_checks(dem, bed: Bed, x0_frozen: np.ndarray) -> dict:
@@ -102,9 +97,9 @@ class SheetFlowRun:
         if sf is None:
             return
         try:
-            from fesed.sheetflow.output import SheetFlowRecorder
+            from fesed.sheetflow.recorder import SheetFlowRecorder
         except ImportError as e:
-            self.warnings.append(f"sheet-flow outputs not written: cannot import fesed.sheetflow.output "
+            self.warnings.append(f"sheet-flow outputs not written: cannot import fesed.sheetflow.recorder "
                                  f"({e})")
             return
         f = self.scene.fluid.forcing
@@ -150,7 +145,7 @@ class SheetFlowRun:
         if rec is not None and state.get("recorder") is not None and hasattr(rec, "set_state"):
             rec.set_state(state["recorder"])
         elif rec is not None:  # a checkpoint without it: the earlier transport.csv rows, captures anew
-            rec._resume(float(self.sim.t))
+            rec.resume(float(self.sim.t))
             self.warnings.append("restarted from a checkpoint without the recorder's state: profiles and "
                                  "micromechanics cover the time after the restart only")
 

@@ -1,7 +1,7 @@
 """A sheet-flow run interrupted (Ctrl-C) and restarted keeps its recorder: the restarted run writes the
 transport.csv, phase-averaged profiles and micromechanics of the uninterrupted run, bit for bit.
 
-The recorder (fesed.sheetflow.output.SheetFlowRecorder) gathers samples, phase captures, profile and
+The recorder (fesed.sheetflow.recorder.SheetFlowRecorder) gathers samples, phase captures, profile and
 micromechanics sums and pooled values over the whole run; its get_state / set_state go through the
 checkpoint (SheetFlowRun.get_state delegates), so nothing is lost at a restart. Before, a restarted run
 rebuilt the recorder at the scene's start time, overwrote transport.csv and took the t/T = 0 capture again.

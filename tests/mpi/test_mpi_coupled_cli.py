@@ -1,6 +1,6 @@
 """`mpirun -n 2 fesed run SCENE` for the coupled 1DV column scenes against `fesed run SCENE` (1 rank): the
 slab-decomposed DEM with the column on every rank (fesed.coupling.loop), outputs from rank 0 (fesed.runs.coupled,
-fesed.sheetflow.run, fesed.sheetflow.output).
+fesed.sheetflow.run, fesed.sheetflow.recorder).
 Agreement. settling-grain (one grain: one pair sum, no reordering) is the serial run bit for bit. With many
 grains the two runs differ by round-off that grows: a grain's pair forces are summed in another order on
 two ranks, and the deposits of the two ranks are added before the filter (tests/mpi/test_mpi_dem.py,

@@ -25,7 +25,7 @@ from fesed.coupling.averaging import AveragingParams
 from fesed.column import ColumnConfig, ColumnSolver
 from fesed.coupling.loop import ColumnFluid
 from fesed.dem import DEM, ContactParams, PlaneWall, lattice_positions
-from fesed.sheetflow.output import SheetFlowRecorder
+from fesed.sheetflow.recorder import SheetFlowRecorder
 
 T, H, D = 0.4, 0.02, 1.0e-3
 W = 6 * D                     # DEM box width (x and z) [m]
@@ -115,7 +115,8 @@ def test_fluid_and_particle_transport_agree_for_grains_moving_with_the_fluid(tmp
     assert s["q_particle_m2_s"] == pytest.approx(s["q_fluid_m2_s"], rel=0.05)       # measured -3.7%
     assert s["q_grains_m2_s"] == pytest.approx(s["q_particle_m2_s"], rel=0.02)      # measured -0.8%
     vol = math.pi / 6 * D**3
-    from fesed.sheetflow.output import column_profiles, integrate_product
+    from fesed.sheetflow.analysis import integrate_product
+    from fesed.sheetflow.sampling import column_profiles
 
     prof = column_profiles(SimpleNamespace(fluid=fluid, fields=fields))
     whole = integrate_product(prof.y, prof.flux_x, H)

@@ -37,7 +37,7 @@ from fesed.closures import FluidForceConfig
 from fesed.column import ColumnConfig, ColumnSolver
 from fesed.coupling.loop import ColumnFluid, CoupledSimulation, CouplingConfig
 from fesed.dem import DEM, ContactParams, PlaneWall, lattice_positions
-from fesed.sheetflow.output import SheetFlowRecorder
+from fesed.sheetflow.recorder import SheetFlowRecorder
 
 D, N, H, T = 1.0e-3, 8, 0.02, 0.2
 L = N * D

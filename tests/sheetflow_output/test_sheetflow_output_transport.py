@@ -1,4 +1,4 @@
-"""The transport-rate arithmetic of fesed.sheetflow.output against closed forms (no solver, milliseconds).
+"""The transport-rate arithmetic of fesed.sheetflow.analysis against closed forms (no solver, milliseconds).
 
 - y_s (the top of the sheet-flow layer, eps_s = 0.08) of a piecewise linear profile is its exact crossing,
   found from the dense bed upward (a dip near the bottom wall is not taken), with the documented ends;
@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from numpy.polynomial import polynomial as P
 
-from fesed.sheetflow.output import (PhasePicker, integrate_product, net_transport, peak_and_trough,
-                                    period_rates, sheet_flow_height)
+from fesed.sheetflow.analysis import integrate_product, net_transport, peak_and_trough, period_rates, sheet_flow_height
+from fesed.sheetflow.sampling import PhasePicker
 
 T = 5.0
 

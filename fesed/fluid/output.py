@@ -2,6 +2,7 @@
 
 XDMF stores fields at the mesh nodes, so each field is interpolated onto the first-order Lagrange space of
 the mesh (P1 / Q1) before it is written; one file ``fluid.xdmf`` (+ ``fluid.h5``) holds all time steps.
+The fields' units are in the folder's ``fields.json`` (``fesed.output.fields.FLUID_FIELDS``).
 A restarted run (fesed.runs.checkpoint) appends to the file its checkpointed run wrote (``append=True``: the mesh
 is already in it); :func:`written_times` reads the times a file holds, :func:`continued_fields` decides
 where a restart writes.
@@ -15,6 +16,7 @@ from pathlib import Path
 from dolfinx import fem
 
 from fesed import dolfinx_compat as compat
+from fesed.output.fields import FLUID_FIELDS, describe
 
 
 class XDMFOutput:
@@ -34,6 +36,8 @@ class XDMFOutput:
         for name, f in solver.fields().items():
             shape = "vector" if len(f.ufl_shape) == 1 else "scalar"
             self._out[name] = fem.Function(compat.lagrange_space(msh, 1, shape), name=name)
+        if solver.comm.rank == 0:
+            describe(self.path.parent, self.path.name, FLUID_FIELDS, self._out)
 
     def write(self, t: float | None = None) -> None:
         t = self.solver.t if t is None else t

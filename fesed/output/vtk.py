@@ -1,7 +1,9 @@
 """Particle snapshots for ParaView: one .vtu per output time (meshio, vertex cells) and a .pvd series.
 
 Each snapshot carries point data in SI units: ``radius`` (m), ``velocity`` (m/s), ``omega`` (rad/s),
-``force`` (N), ``contacts`` (pair contacts with positive overlap), ``id`` and ``frozen`` (0/1).
+``force`` (N), ``contacts`` (pair contacts with positive overlap), ``id`` and ``frozen`` (0/1), and any
+extra fields of :data:`fesed.output.fields.PARTICLE_FIELDS` (the fluid forces of a coupled run); the
+folder's ``fields.json`` records their units (``fesed.output.fields``).
 Snapshots are written to a temporary name and renamed, and the .pvd is rewritten the same way after
 every snapshot, so an interrupted run always leaves a valid, readable series.
 """
@@ -14,6 +16,8 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
+
+from fesed.output.fields import PARTICLE_FIELDS, describe
 
 
 def write_pvd(path: Path, entries: list[tuple[float, str]]) -> None:
@@ -49,6 +53,7 @@ class ParticleSeries:
         self.folder = Path(folder)
         self.basename = basename
         self.entries: list[tuple[float, str]] = []  # (time in s, file name) of every finished snapshot
+        self.described: tuple[str, ...] = ()         # the point-data names in fields.json
 
     @property
     def pvd_path(self) -> Path:
@@ -59,25 +64,30 @@ class ParticleSeries:
     ) -> Path:
         """Write the snapshot at simulated ``time`` (s) of particles at ``x`` (N, 3) m, then the .pvd.
 
-        ``extra``: more point data, name -> (N,) or (N, 3) array in SI units (e.g. fluid force components).
+        ``extra``: more point data, name -> (N,) or (N, 3) array in SI units (e.g. fluid force components),
+        each name one of :data:`fesed.output.fields.PARTICLE_FIELDS` (KeyError otherwise, before writing).
         """
         import meshio  # here, not at the top: fluid-only runs import this module and never write particles
 
         name = f"{self.basename}_{len(self.entries):06d}.vtu"
         n = len(x)
+        point_data = {
+            "radius": np.asarray(radius, dtype=np.float64),
+            "velocity": np.asarray(velocity, dtype=np.float64),
+            "omega": np.asarray(omega, dtype=np.float64),
+            "force": np.asarray(force, dtype=np.float64),
+            "contacts": np.asarray(contacts, dtype=np.int32),
+            "id": np.asarray(ids, dtype=np.int64),
+            "frozen": np.asarray(frozen, dtype=np.uint8),  # VTK has no boolean arrays
+            **{k: np.ascontiguousarray(v, dtype=np.float64) for k, v in (extra or {}).items()},
+        }
+        if tuple(point_data) != self.described:
+            describe(self.folder, f"{self.basename}_*.vtu", PARTICLE_FIELDS, point_data)
+            self.described = tuple(point_data)
         mesh = meshio.Mesh(
             np.ascontiguousarray(x, dtype=np.float64),
             [("vertex", np.arange(n, dtype=np.int64).reshape(n, 1))],
-            point_data={
-                "radius": np.asarray(radius, dtype=np.float64),
-                "velocity": np.asarray(velocity, dtype=np.float64),
-                "omega": np.asarray(omega, dtype=np.float64),
-                "force": np.asarray(force, dtype=np.float64),
-                "contacts": np.asarray(contacts, dtype=np.int32),
-                "id": np.asarray(ids, dtype=np.int64),
-                "frozen": np.asarray(frozen, dtype=np.uint8),  # VTK has no boolean arrays
-                **{k: np.ascontiguousarray(v, dtype=np.float64) for k, v in (extra or {}).items()},
-            },
+            point_data=point_data,
         )
         path = self.folder / name
         _write_via_tmp(path, lambda tmp: meshio.write(tmp, mesh, file_format="vtu"))

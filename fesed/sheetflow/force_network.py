@@ -5,8 +5,9 @@ across a periodic face is drawn from i to the periodic image of j nearest to i (
 every line is a short contact segment whose j end may stick out of the box by up to one diameter. Cell
 data: ``force`` |F_n| [N]; ``force_ratio`` |F_n| / (m g) [-] (pair mean mass, see
 ``fesed.sheetflow.micromechanics.normal_force_ratio``) when masses are given; ``normal_force`` (the vector on i
-by j [N]) when vectors are given; ``i``, ``j`` the particle ids. In ParaView: Tube filter, colour and
-radius by ``force``.
+by j [N]) when vectors are given; ``i``, ``j`` the particle ids (the table
+:data:`fesed.output.fields.FORCE_NETWORK_FIELDS`, recorded in the folder's ``fields.json``). In ParaView:
+Tube filter, colour and radius by ``force``.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 
+from fesed.output.fields import FORCE_NETWORK_FIELDS, describe
 from fesed.sheetflow.micromechanics import normal_force_ratio, rows_of
 
 
@@ -58,4 +60,5 @@ def write_force_network(path, x, i, j, fn, *, lo=None, hi=None, periodic=None, m
     tmp = path.with_name(path.name + ".tmp")
     meshio.write(tmp, meshio.Mesh(points, [("line", lines)], cell_data=cell_data), file_format="vtu")
     os.replace(tmp, path)
+    describe(path.parent, path.name, FORCE_NETWORK_FIELDS, cell_data)
     return path

@@ -21,9 +21,31 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from fesed.fluid.wave import free_stream
+
 FIGURES = {2: "fig2_free_stream.png", 3: "fig3_velocity_profiles.png", 4: "fig4_sediment_flux.png",
            5: "fig5_transport_rate.png", 6: "fig6_voronoi_fraction.png", 7: "fig7_coordination_number.png",
            8: "fig8_cn_vs_voronoi.png", 9: "fig9_contact_force_pdf.png"}
+#: one caption per figure, as ``fesed report`` prints it under the figure
+CAPTIONS = {
+    2: "Free-stream velocity of eq. 12 over one wave period (line) and the run's column-top velocity "
+       "(dots, t/T mod 1); dashed: the phases of the profiles and micromechanics. The paper's fig. 2.",
+    3: "Phase-averaged fluid velocity U_f,x against the height y above the initial bed top, at each "
+       "captured phase t/T. The paper's fig. 3.",
+    4: "Sediment flux eps_s U_f,x (solid) and the particle flux eps_s U_s,x (dashed) against y at each "
+       "captured phase. The paper's fig. 4.",
+    5: "Transport rate q(t) of eq. 14 against t/T (solid: eps_s U_f,x, dashed: eps_s U_s,x), the net rate "
+       "over the periods after spin-up and the measured rate of the nearer paper case. The paper's fig. 5.",
+    6: "Voronoi volume fraction of the mobile grains: profile (eq. A.1-A.2, b = 4 d) and probability "
+       "density at each captured phase. The paper's fig. 6.",
+    7: "Coordination number of the mobile grains: profile (eq. A.1-A.2) and probability density at each "
+       "captured phase. The paper's fig. 7.",
+    8: "Mean coordination number against the Voronoi volume fraction, at each captured phase. The paper's "
+       "fig. 8.",
+    9: "Probability density of the normal contact force over m g: per contact, and of a grain's total "
+       "(sum of |F_n| over its contacts; log axis, per decade, the paper's peak ~10 dashed). The paper's "
+       "fig. 9.",
+}
 MM = 1e3
 
 
@@ -215,7 +237,7 @@ def _draw(number: int, data: dict, path: Path) -> bool:
         if cfg is None:
             return False
         ph = np.linspace(0.0, 1.0, 401)
-        u = cfg["u1"] * np.sin(2 * np.pi * ph) - cfg["u2"] * np.cos(4 * np.pi * ph)
+        u = free_stream(ph, cfg["u1"], cfg["u2"], 1.0)  # t/T as the time of a unit period
         mp = np.mod(tr["t_s"] / T, 1.0) if tr is not None else None
         plot_free_stream(ph, u, path, phases=phases, measured_phase=mp,
                          measured_u=tr["u_top_m_s"] if tr is not None else None)
@@ -265,5 +287,5 @@ def _draw(number: int, data: dict, path: Path) -> bool:
     return True
 
 
-__all__ = ["FIGURES", "plot_all", "plot_cn_vs_voronoi", "plot_flux_profiles", "plot_force_pdf",
+__all__ = ["CAPTIONS", "FIGURES", "plot_all", "plot_cn_vs_voronoi", "plot_flux_profiles", "plot_force_pdf",
            "plot_free_stream", "plot_profile_and_pdf", "plot_transport_rate", "plot_velocity_profiles"]

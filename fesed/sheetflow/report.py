@@ -21,7 +21,9 @@ paper value, gives the paper's value, this run's, their difference and a verdict
   the two-fluid models' binary collisions assume CN = 1); the layer: the grains below y_s moving at
   least 0.1 x the column-top speed (``fesed.sheetflow.analysis.sheet_layer_cn``).
 
-Output: ``RUN_DIR/report.md``. :class:`ReportError` where RUN_DIR has no sheet-flow outputs.
+Output: ``RUN_DIR/report.md``, every path in it relative to RUN_DIR (the report moves with its folder):
+the table, the figures each with its caption (``fesed.sheetflow.plots.CAPTIONS``), and the folder's files
+with what each holds (:data:`FILE_NOTES`). :class:`ReportError` where RUN_DIR has no sheet-flow outputs.
 """
 from __future__ import annotations
 
@@ -240,7 +242,7 @@ def format_table(rows: list[dict]) -> str:
 
 def write_report(run_dir) -> Path:
     """Write RUN_DIR/report.md (redrawing missing figures); returns its path."""
-    from fesed.sheetflow.plots import FIGURES, plot_all
+    from fesed.sheetflow.plots import CAPTIONS, FIGURES, plot_all
 
     data = load_run(run_dir)
     run, info = data["run_dir"], data["info"]
@@ -252,7 +254,7 @@ def write_report(run_dir) -> Path:
     T = float(info["period_s"])
     t_end = float(data["transport"]["t_s"][-1]) if len(data["transport"]["t_s"]) else 0.0
     lines = [f"# Sheet-flow validation report: {scene or run.name}", "",
-             f"Run folder `{run}`; grain diameter d = {1e3 * float(info['diameter_m']):.3g} mm (compared "
+             f"Run folder `{run.name}` (every path below is relative to it); grain diameter d = {1e3 * float(info['diameter_m']):.3g} mm (compared "
              f"with the paper's {data['case']} sand, d = {1e3 * CASES[data['case']]['diameter_m']:.3g} mm"
              + (f", {100 * data['case_mismatch']:+.0f}% off" if abs(data["case_mismatch"]) > 0.05 else "")
              + f"); wave period T = {T:g} s; simulated to t = {t_end:.4g} s = {t_end / T:.3g} T; "
@@ -270,16 +272,42 @@ def write_report(run_dir) -> Path:
               "`fesed.sheetflow.analysis`).", "", "## Figures", ""]
     for number, name in FIGURES.items():
         if name in plots:
-            lines += [f"### Figure {number}", "", f"![figure {number}]({name})", ""]
+            lines += [f"### Figure {number}", "", f"![figure {number}]({name})", "",
+                      f"*Figure {number}. {CAPTIONS[number]}*", ""]
     if problems:
         lines += ["## Problems", ""] + [f"- {p}" for p in problems] + [""]
-    files = sorted(p.name for p in run.iterdir() if p.suffix in (".csv", ".npz", ".vtu", ".pvd", ".json"))
-    lines += ["## Files", "", ", ".join(f"`{f}`" for f in files), ""]
+    lines += ["## Files", "", "| file | what it holds |", "|---|---|"]
+    lines += [f"| [`{name}`]({name}) | {what} |" for name, what in described_files(run)] + [""]
     path = run / "report.md"
     tmp = path.with_name("report.md.tmp")
     tmp.write_text("\n".join(lines))
     tmp.replace(path)
     return path
+
+
+#: the run folder's files the report lists, by name pattern (fnmatch), in this order
+FILE_NOTES = (
+    ("summary.json", "the run's summary (scene, timings, checks)"),
+    ("sheetflow.json", "the sheet-flow results: transport, phases, profiles and micromechanics entries"),
+    ("fields.json", "name, units and description of every field in the files below"),
+    ("transport.csv", "q(t) of eq. 14, y_s, column-top and eq. 12 velocities per sample"),
+    ("profiles.npz", "phase-averaged profiles U_f,x, eps_s and fluxes at the phases"),
+    ("profiles.csv", "the same profiles as text, one row per phase and height"),
+    ("micro_*.npz", "micromechanics at one phase (its t/T in the name): a capture and the pooled values"),
+    ("force_network.pvd", "the force networks as a ParaView series (the phases as times)"),
+    ("force_network_*.vtu", "contact force network at one phase, one line per contact"),
+    ("particles.pvd", "particle snapshots as a ParaView series"),
+    ("fluid.xdmf", "fluid fields for ParaView"),
+)
+
+
+def described_files(run: Path) -> list[tuple[str, str]]:
+    """(file name, what it holds) of the run folder's files of :data:`FILE_NOTES`, in that order
+    (snapshot series by their .pvd)."""
+    from fnmatch import fnmatch
+
+    names = sorted(p.name for p in run.iterdir() if p.is_file() and not p.name.endswith(".tmp"))
+    return [(n, what) for pattern, what in FILE_NOTES for n in names if fnmatch(n, pattern)]
 
 
 def _scene_name(run: Path) -> str | None:
@@ -292,5 +320,5 @@ def _scene_name(run: Path) -> str | None:
     return None
 
 
-__all__ = ["CASES", "ReportError", "comparison_rows", "format_table", "load_run", "nearest_case",
-           "write_report"]
+__all__ = ["CASES", "FILE_NOTES", "ReportError", "comparison_rows", "described_files", "format_table", "load_run",
+           "nearest_case", "write_report"]

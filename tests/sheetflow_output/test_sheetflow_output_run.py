@@ -26,6 +26,7 @@ from __future__ import annotations
 import csv
 import json
 import re
+from pathlib import Path
 
 import meshio
 import numpy as np
@@ -210,6 +211,61 @@ def test_report_reads_back_the_run(run):
     assert float(row[1]) == pytest.approx(m["pool_cn"][layer].mean(), rel=1e-3)
     assert row[3].startswith("pass" if m["pool_cn"][layer].mean() > 1 else "FAIL")
     assert re.search(r"!\[figure 5\]\(fig5_transport_rate\.png\)", text)
+
+
+def test_report_has_relative_paths_a_caption_per_figure_and_a_described_file_table(run):
+    from fesed.sheetflow.plots import CAPTIONS, FIGURES
+    from fesed.sheetflow.report import write_report
+
+    out = run[0]
+    text = write_report(out).read_text()
+    assert str(out.parent) not in text                     # nothing names where the folder happens to be
+    links = re.findall(r"\]\(([^)]+)\)", text)
+    assert len(links) > 10 and all(not Path(t).is_absolute() and (out / t).is_file() for t in links)
+    lines = text.splitlines()
+    shown = [(k, ln) for k, ln in enumerate(lines) if ln.startswith("![figure ")]
+    assert len(shown) == 8
+    for k, ln in shown:
+        n = int(re.match(r"!\[figure (\d)\]\((.+)\)", ln).group(1))
+        assert ln == f"![figure {n}]({FIGURES[n]})"
+        assert lines[k + 2] == f"*Figure {n}. {CAPTIONS[n]}*"       # the caption under its figure
+    files = text.split("## Files", 1)[1].strip().splitlines()
+    assert files[:2] == ["| file | what it holds |", "|---|---|"]
+    rows = [re.fullmatch(r"\| \[`([^`]+)`\]\(([^)]+)\) \| (.+) \|", r) for r in files[2:]]
+    assert all(rows) and all(r.group(1) == r.group(2) for r in rows)       # every file linked, described
+    listed = {r.group(1) for r in rows}
+    assert {"sheetflow.json", "fields.json", "transport.csv", "profiles.npz", "profiles.csv", "micro_0.21.npz",
+            "force_network.pvd", "force_network_0.21.vtu"} <= listed
+
+
+def test_every_field_of_the_sheet_flow_files_has_its_units(run):
+    from fnmatch import fnmatch
+
+    from fesed.output.fields import read_fields
+
+    out = run[0]
+    cat = read_fields(out)
+    checked = 0
+    for path in sorted(out.iterdir()):
+        if path.suffix == ".npz":
+            with np.load(path) as f:
+                names = set(f.files)
+        elif path.suffix == ".csv":
+            with open(path, newline="") as fh:
+                names = set(next(csv.reader(fh)))
+        elif path.suffix == ".vtu":
+            m = meshio.read(path)
+            names = set(m.point_data) | set(m.cell_data)
+        else:
+            continue
+        entry = [v for k, v in cat.items() if fnmatch(path.name, k)]
+        assert len(entry) == 1, path.name
+        assert names == set(entry[0]), path.name                  # every field described, none left over
+        assert all(entry[0][n]["units"].strip() for n in names)
+        checked += 1
+    assert checked == 2 + 5 + 4                        # 2 csv, profiles and 4 micro npz, 4 force networks
+    assert cat["transport.csv"]["q_fluid_m2_s"]["units"] == "m^2/s"
+    assert cat["micro_0.21.npz"]["fn"]["units"] == "N" and cat["force_network_0.21.vtu"]["force"]["units"] == "N"
 
 
 def test_report_command_fails_clearly_without_sheet_flow_outputs(tmp_path, capsys):

@@ -168,7 +168,10 @@ def describe(folder, file: str, table: dict[str, FieldInfo], names) -> Path:
                        f"fesed.output.fields; add them there")
     path = Path(folder) / CATALOGUE
     cat = read_fields(folder)
-    cat[file] = {n: {"units": table[n].units, "description": table[n].description} for n in names}
+    entry = {n: {"units": table[n].units, "description": table[n].description} for n in names}
+    if cat.get(file) == entry:          # already there (a restarted run): the file is left as it is
+        return path
+    cat[file] = entry
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps({"files": dict(sorted(cat.items()))}, indent=2) + "\n")
     os.replace(tmp, path)
@@ -183,5 +186,5 @@ def read_fields(folder) -> dict[str, dict[str, dict[str, str]]]:
     return dict(json.loads(path.read_text()).get("files", {}))
 
 
-__all__ = ["CATALOGUE", "FLUID_FIELDS", "FORCE_NETWORK_FIELDS", "FieldInfo", "MICRO_FIELDS", "PARTICLE_FIELDS",
-           "PROFILE_FIELDS", "TRANSPORT_FIELDS", "describe", "field_table", "read_fields"]
+__all__ = ["CATALOGUE", "FLUID_FIELDS", "FORCE_NETWORK_FIELDS", "FieldInfo", "MICRO_FIELDS",
+           "PARTICLE_FIELDS", "PROFILE_FIELDS", "TRANSPORT_FIELDS", "describe", "field_table", "read_fields"]

@@ -46,10 +46,11 @@ import numpy as np
 
 from fesed import parallel
 from fesed.sheetflow import writers
-from fesed.sheetflow.analysis import (EPS_S_SHEET, MOVING_FRACTION, integrate_product, micro_grid, micro_profiles,
-                                      micro_quantities, net_transport, peak_and_trough, phase_tag,
-                                      sheet_flow_height)
-from fesed.sheetflow.sampling import ColumnProfiles, PhasePicker, column_profiles, free_stream_eq12, micro_snapshot
+from fesed.sheetflow.analysis import (EPS_S_SHEET, MOVING_FRACTION, integrate_product, micro_grid,
+                                      micro_profiles, micro_quantities, net_transport, peak_and_trough,
+                                      phase_tag, sheet_flow_height)
+from fesed.sheetflow.sampling import (ColumnProfiles, PhasePicker, column_profiles, free_stream_eq12,
+                                      micro_snapshot)
 from fesed.sheetflow.writers import TRANSPORT_COLUMNS
 
 #: t/T of the paper's figures: the settled bed 0, the transport peak 0.21, flow reversal 0.5, the largest
@@ -155,13 +156,14 @@ class SheetFlowRecorder:
             for c, val in zip(TRANSPORT_COLUMNS, r):
                 self.series[c].append(float(val))
         if rows:
-            self.warnings.append(f"resumed at t = {t_now:.6g} s: {len(rows)} transport samples kept from the "
-                                 f"earlier transport.csv; profiles and micromechanics from t = {t_now:.6g} s on")
+            self.warnings.append(f"resumed at t = {t_now:.6g} s: {len(rows)} transport samples kept from "
+                                 f"the earlier transport.csv; profiles and micromechanics from "
+                                 f"t = {t_now:.6g} s on")
 
     # ---- restart state -------------------------------------------------------------------------------
     def get_state(self) -> dict:
-        """Everything the recorder has gathered, for a checkpoint (fesed.runs.checkpoint): the time series, the
-        phase captures (profile sums, micromechanics sums, pooled values, first and last snapshots), the
+        """Everything the recorder has gathered, for a checkpoint (fesed.runs.checkpoint): the time series,
+        the phase captures (profile sums, micromechanics sums, pooled values, first and last snapshots), the
         phases and periods already captured, the next sample time, the warnings. With a distributed DEM the
         micromechanics are rank 0's (computed there), the rest is the same on every rank."""
         ph = self.phases
@@ -315,7 +317,8 @@ class SheetFlowRecorder:
         writers.write_transport(self._csv, self.series)
         self.warnings += [f"{m} ({n} capture(s))" for m, n in self._micro_failures.values()]
         self._micro_failures = {}
-        prof_info = writers.write_profiles(self.out_dir, self.phases, self.profiles, self._y_nodes, self.y_bed)
+        prof_info = writers.write_profiles(self.out_dir, self.phases, self.profiles, self._y_nodes,
+                                           self.y_bed)
         micro_info = self._write_micro()
         result = {
             "transport": self.transport_summary(),
@@ -352,8 +355,9 @@ class SheetFlowRecorder:
             else:
                 record, pools = self.micro_last[p], self.micro_pool[p]
             mean, _, _ = self.profiles[p].result()
-            info[tag] = writers.write_micro(self.out_dir / f"micro_{tag}.npz", p, record, pools, (prof, n, only),
-                                            geometry, None if mean is None else mean["eps_s"], self._y_nodes)
+            info[tag] = writers.write_micro(self.out_dir / f"micro_{tag}.npz", p, record, pools,
+                                            (prof, n, only), geometry,
+                                            None if mean is None else mean["eps_s"], self._y_nodes)
             networks.append((p, tag, record[2]))
         writers.write_networks(self.out_dir, networks, self.warnings)
         return info

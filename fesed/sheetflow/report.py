@@ -254,7 +254,8 @@ def write_report(run_dir) -> Path:
     T = float(info["period_s"])
     t_end = float(data["transport"]["t_s"][-1]) if len(data["transport"]["t_s"]) else 0.0
     lines = [f"# Sheet-flow validation report: {scene or run.name}", "",
-             f"Run folder `{run.name}` (every path below is relative to it); grain diameter d = {1e3 * float(info['diameter_m']):.3g} mm (compared "
+             f"Run folder `{run.name}` (every path below is relative to it); grain diameter d = "
+             f"{1e3 * float(info['diameter_m']):.3g} mm (compared "
              f"with the paper's {data['case']} sand, d = {1e3 * CASES[data['case']]['diameter_m']:.3g} mm"
              + (f", {100 * data['case_mismatch']:+.0f}% off" if abs(data["case_mismatch"]) > 0.05 else "")
              + f"); wave period T = {T:g} s; simulated to t = {t_end:.4g} s = {t_end / T:.3g} T; "
@@ -320,5 +321,5 @@ def _scene_name(run: Path) -> str | None:
     return None
 
 
-__all__ = ["CASES", "FILE_NOTES", "ReportError", "comparison_rows", "described_files", "format_table", "load_run",
-           "nearest_case", "write_report"]
+__all__ = ["CASES", "FILE_NOTES", "ReportError", "comparison_rows", "described_files", "format_table",
+           "load_run", "nearest_case", "write_report"]

@@ -131,4 +131,5 @@ def _gathered_micro_snapshot(dem) -> dict | None:
             "periodic": np.array(dem.periodic, dtype=bool), "g": grav if grav > 0 else G_DEFAULT}
 
 
-__all__ = ["G_DEFAULT", "ColumnProfiles", "PhasePicker", "column_profiles", "free_stream_eq12", "micro_snapshot"]
+__all__ = ["G_DEFAULT", "ColumnProfiles", "PhasePicker", "column_profiles", "free_stream_eq12",
+           "micro_snapshot"]

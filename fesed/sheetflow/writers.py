@@ -28,7 +28,8 @@ from fesed.output.fields import MICRO_FIELDS, PROFILE_FIELDS, TRANSPORT_FIELDS, 
 from fesed.output.summary import write_summary
 from fesed.output.vtk import write_pvd
 from fesed.sheetflow import report
-from fesed.sheetflow.analysis import micro_grid, micro_statistics, phase_tag, sheet_flow_height, sheet_layer_cn
+from fesed.sheetflow.analysis import (micro_grid, micro_statistics, phase_tag, sheet_flow_height,
+                                      sheet_layer_cn)
 
 TRANSPORT_COLUMNS = tuple(TRANSPORT_FIELDS)
 PROFILE_KEYS = ("U_f_x", "eps_s", "phi_fluid", "phi_particle")
@@ -167,7 +168,8 @@ def write_networks(out_dir: Path, snapshots: list, problems: list) -> None:
 # ---- sheetflow.json and the figures ------------------------------------------------------------------
 def output_files(out_dir: Path) -> list[str]:
     """The data files of the folder (sheetflow.json ``files``)."""
-    return sorted(p.name for p in out_dir.iterdir() if p.suffix in OUTPUT_SUFFIXES and not p.name.endswith(".tmp"))
+    return sorted(p.name for p in out_dir.iterdir()
+                  if p.suffix in OUTPUT_SUFFIXES and not p.name.endswith(".tmp"))
 
 
 def write_results(out_dir: Path, result: dict, run_warnings: list) -> dict:
@@ -196,6 +198,6 @@ def savez(path: Path, **arrays) -> None:
     os.replace(tmp, path)
 
 
-__all__ = ["OUTPUT_SUFFIXES", "PROFILE_CSV_COLUMNS", "PROFILE_KEYS", "TRANSPORT_COLUMNS", "append_transport_row",
-           "output_files", "restart_transport", "savez", "write_micro", "write_networks", "write_profiles",
+__all__ = ["OUTPUT_SUFFIXES", "PROFILE_CSV_COLUMNS", "PROFILE_KEYS", "TRANSPORT_COLUMNS",
+           "append_transport_row", "output_files", "restart_transport", "savez", "write_micro", "write_networks", "write_profiles",
            "write_results", "write_transport"]

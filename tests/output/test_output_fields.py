@@ -15,7 +15,8 @@ import meshio
 import numpy as np
 import pytest
 
-from fesed.output.fields import FLUID_FIELDS, PARTICLE_FIELDS, PROFILE_FIELDS, TRANSPORT_FIELDS, describe, read_fields
+from fesed.output.fields import (FLUID_FIELDS, PARTICLE_FIELDS, PROFILE_FIELDS, TRANSPORT_FIELDS, describe,
+                                 read_fields)
 from fesed.output.vtk import ParticleSeries
 from fesed.sheetflow.writers import PROFILE_CSV_COLUMNS, TRANSPORT_COLUMNS
 
@@ -29,8 +30,9 @@ def test_a_field_without_units_is_refused_before_anything_is_written(tmp_path):
     assert not (tmp_path / "fields.json").exists()
     describe(tmp_path, "a.npz", PROFILE_FIELDS, ["y"])
     describe(tmp_path, "b.csv", TRANSPORT_FIELDS, ["t_s"])
-    assert read_fields(tmp_path) == {"a.npz": {"y": {"units": "m", "description": PROFILE_FIELDS["y"].description}},
-                                     "b.csv": {"t_s": {"units": "s", "description": "time"}}}
+    y_info = {"units": "m", "description": PROFILE_FIELDS["y"].description}
+    t_info = {"units": "s", "description": "time"}
+    assert read_fields(tmp_path) == {"a.npz": {"y": y_info}, "b.csv": {"t_s": t_info}}
 
 
 @pytest.mark.parametrize("columns", [TRANSPORT_COLUMNS, PROFILE_CSV_COLUMNS])
@@ -59,11 +61,12 @@ def test_particle_snapshots_describe_every_point_field(tmp_path):
         assert names == set(cat["particles_*.vtu"]) and len(names) == 13
         for name in names:
             assert cat["particles_*.vtu"][name]["units"] == PARTICLE_FIELDS[name].units
-    assert cat["particles_*.vtu"]["drag"]["units"] == "N" and cat["particles_*.vtu"]["omega"]["units"] == "rad/s"
+    vtu = cat["particles_*.vtu"]
+    assert vtu["drag"]["units"] == "N" and vtu["omega"]["units"] == "rad/s"
     with pytest.raises(KeyError, match="'temperature'"):
-        series.write(0.2, np.zeros((n, 3)), radius=np.ones(n), velocity=np.zeros((n, 3)), omega=np.zeros((n, 3)),
-                     force=np.zeros((n, 3)), contacts=np.zeros(n, int), ids=np.arange(n),
-                     frozen=np.zeros(n, bool), extra={"temperature": np.zeros(n)})
+        series.write(0.2, np.zeros((n, 3)), radius=np.ones(n), velocity=np.zeros((n, 3)),
+                     omega=np.zeros((n, 3)), force=np.zeros((n, 3)), contacts=np.zeros(n, int),
+                     ids=np.arange(n), frozen=np.zeros(n, bool), extra={"temperature": np.zeros(n)})
     assert len(list(tmp_path.glob("particles_*.vtu"))) == 2        # the refused snapshot wrote nothing
 
 

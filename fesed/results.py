@@ -83,7 +83,7 @@ class Profiles:
 
 @dataclass(frozen=True)
 class PhaseProfiles:
-    """Sheet flow: the profiles averaged at the wave phases (profiles.npz of fesed.sheetflow.output).
+    """Sheet flow: the profiles averaged at the wave phases (profiles.npz of fesed.sheetflow.writers).
 
     ``y`` (n_y,) height above the initial bed top [m]; ``phases`` (n_p,) t/T; ``ux`` U_f,x [m/s],
     ``eps_s`` [-], ``phi_fluid`` = eps_s U_f,x and ``phi_particle`` = eps_s U_s,x [m/s], each (n_p, n_y);

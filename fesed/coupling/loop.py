@@ -109,7 +109,8 @@ from fesed.coupling.locate import locator_for_domain, make_locator
 from fesed.runs.outside import POLICIES as OUTSIDE_POLICIES
 from fesed.runs.outside import OutsidePolicy
 
-COUPLING_TIMERS = ("locate", "average", "fluid", "evaluate", "forces", "dem")  # timed sections of a coupling step
+#: the timed sections of a coupling step (CoupledSimulation.timings)
+COUPLING_TIMERS = ("locate", "average", "fluid", "evaluate", "forces", "dem")
 
 
 @dataclass(frozen=True)

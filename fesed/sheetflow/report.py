@@ -1,6 +1,6 @@
 """``fesed report RUN_DIR``: a markdown validation report of a sheet-flow run against the seed paper.
 
-Everything is recomputed from the run's saved files (``fesed.sheetflow.output``): ``transport.csv`` (net
+Everything is recomputed from the run's saved files (``fesed.sheetflow.writers``): ``transport.csv`` (net
 transport rate, phases of the peak and trough), ``profiles.npz`` (y_s at the phases), ``micro_<phase>.npz``
 (PDF peaks, coordination number of the sheet-flow layer) and ``sheetflow.json`` or ``summary.json`` (the
 run's period, grain diameter, bed height, phases); missing figures are redrawn. The table, one row per
@@ -19,9 +19,11 @@ paper value, gives the paper's value, this run's, their difference and a verdict
   is listed for reference;
 - the mean coordination number of the grains in the sheet-flow layer at t/T = 0.21 above 1 (section 4.2:
   the two-fluid models' binary collisions assume CN = 1); the layer: the grains below y_s moving at
-  least 0.1 x the column-top speed (``fesed.sheetflow.output.sheet_layer_cn``).
+  least 0.1 x the column-top speed (``fesed.sheetflow.analysis.sheet_layer_cn``).
 
-Output: ``RUN_DIR/report.md``. :class:`ReportError` where RUN_DIR has no sheet-flow outputs.
+Output: ``RUN_DIR/report.md``, every path in it relative to RUN_DIR (the report moves with its folder):
+the table, the figures each with its caption (``fesed.sheetflow.plots.CAPTIONS``), and the folder's files
+with what each holds (:data:`FILE_NOTES`). :class:`ReportError` where RUN_DIR has no sheet-flow outputs.
 """
 from __future__ import annotations
 
@@ -31,6 +33,9 @@ import math
 from pathlib import Path
 
 import numpy as np
+
+from fesed.sheetflow.analysis import (MOVING_FRACTION, micro_statistics, net_transport, peak_and_trough,
+                                      sheet_flow_height, sheet_layer_cn)
 
 CASES = {
     "medium": {"diameter_m": 0.27e-3, "measured": 56e-6, "sedifoam": 53e-6},
@@ -68,8 +73,6 @@ def load_run(run_dir) -> dict:
     ``transport`` (transport.csv columns), ``profiles`` (profiles.npz), ``micro`` {tag: micro npz},
     ``micro_stats`` {tag: PDFs and peaks recomputed from the pooled values}, ``net`` (net transport
     recomputed), ``net_rate``, ``wave``, ``case`` and ``reference_net_rate`` (the nearer paper case)."""
-    from fesed.sheetflow.output import micro_statistics, net_transport
-
     run = Path(run_dir)
     if not run.is_dir():
         raise ReportError(f"{run} is not a folder (expected the output folder of a sheet-flow run)")
@@ -130,8 +133,6 @@ def _fmt(x, spec=".3g", unit=""):
 def comparison_rows(data: dict) -> list[dict]:
     """The table of the module docstring; each row has the paper's value, the run's (numbers where there
     is one, else None), the difference and the verdict as text."""
-    from fesed.sheetflow.output import MOVING_FRACTION, peak_and_trough, sheet_flow_height, sheet_layer_cn
-
     info, tr, net = data["info"], data["transport"], data["net"]
     T, spin = float(info["period_s"]), int(info["spin_up_periods"])
     case = CASES[data["case"]]
@@ -241,7 +242,7 @@ def format_table(rows: list[dict]) -> str:
 
 def write_report(run_dir) -> Path:
     """Write RUN_DIR/report.md (redrawing missing figures); returns its path."""
-    from fesed.sheetflow.plots import FIGURES, plot_all
+    from fesed.sheetflow.plots import CAPTIONS, FIGURES, plot_all
 
     data = load_run(run_dir)
     run, info = data["run_dir"], data["info"]
@@ -253,7 +254,8 @@ def write_report(run_dir) -> Path:
     T = float(info["period_s"])
     t_end = float(data["transport"]["t_s"][-1]) if len(data["transport"]["t_s"]) else 0.0
     lines = [f"# Sheet-flow validation report: {scene or run.name}", "",
-             f"Run folder `{run}`; grain diameter d = {1e3 * float(info['diameter_m']):.3g} mm (compared "
+             f"Run folder `{run.name}` (every path below is relative to it); grain diameter d = "
+             f"{1e3 * float(info['diameter_m']):.3g} mm (compared "
              f"with the paper's {data['case']} sand, d = {1e3 * CASES[data['case']]['diameter_m']:.3g} mm"
              + (f", {100 * data['case_mismatch']:+.0f}% off" if abs(data["case_mismatch"]) > 0.05 else "")
              + f"); wave period T = {T:g} s; simulated to t = {t_end:.4g} s = {t_end / T:.3g} T; "
@@ -268,19 +270,45 @@ def write_report(run_dir) -> Path:
     lines += ["Definitions: q = integral of eps_s U_f,x dy from the domain bottom to y_s, the lowest height "
               "above the dense bed where eps_s < 0.08 (eq. 14); profiles and micromechanics averaged over "
               "the periods after spin-up at the coupling step nearest each phase (see "
-              "`fesed.sheetflow.output`).", "", "## Figures", ""]
+              "`fesed.sheetflow.analysis`).", "", "## Figures", ""]
     for number, name in FIGURES.items():
         if name in plots:
-            lines += [f"### Figure {number}", "", f"![figure {number}]({name})", ""]
+            lines += [f"### Figure {number}", "", f"![figure {number}]({name})", "",
+                      f"*Figure {number}. {CAPTIONS[number]}*", ""]
     if problems:
         lines += ["## Problems", ""] + [f"- {p}" for p in problems] + [""]
-    files = sorted(p.name for p in run.iterdir() if p.suffix in (".csv", ".npz", ".vtu", ".pvd", ".json"))
-    lines += ["## Files", "", ", ".join(f"`{f}`" for f in files), ""]
+    lines += ["## Files", "", "| file | what it holds |", "|---|---|"]
+    lines += [f"| [`{name}`]({name}) | {what} |" for name, what in described_files(run)] + [""]
     path = run / "report.md"
     tmp = path.with_name("report.md.tmp")
     tmp.write_text("\n".join(lines))
     tmp.replace(path)
     return path
+
+
+#: the run folder's files the report lists, by name pattern (fnmatch), in this order
+FILE_NOTES = (
+    ("summary.json", "the run's summary (scene, timings, checks)"),
+    ("sheetflow.json", "the sheet-flow results: transport, phases, profiles and micromechanics entries"),
+    ("fields.json", "name, units and description of every field in the files below"),
+    ("transport.csv", "q(t) of eq. 14, y_s, column-top and eq. 12 velocities per sample"),
+    ("profiles.npz", "phase-averaged profiles U_f,x, eps_s and fluxes at the phases"),
+    ("profiles.csv", "the same profiles as text, one row per phase and height"),
+    ("micro_*.npz", "micromechanics at one phase (its t/T in the name): a capture and the pooled values"),
+    ("force_network.pvd", "the force networks as a ParaView series (the phases as times)"),
+    ("force_network_*.vtu", "contact force network at one phase, one line per contact"),
+    ("particles.pvd", "particle snapshots as a ParaView series"),
+    ("fluid.xdmf", "fluid fields for ParaView"),
+)
+
+
+def described_files(run: Path) -> list[tuple[str, str]]:
+    """(file name, what it holds) of the run folder's files of :data:`FILE_NOTES`, in that order
+    (snapshot series by their .pvd)."""
+    from fnmatch import fnmatch
+
+    names = sorted(p.name for p in run.iterdir() if p.is_file() and not p.name.endswith(".tmp"))
+    return [(n, what) for pattern, what in FILE_NOTES for n in names if fnmatch(n, pattern)]
 
 
 def _scene_name(run: Path) -> str | None:
@@ -293,5 +321,5 @@ def _scene_name(run: Path) -> str | None:
     return None
 
 
-__all__ = ["CASES", "ReportError", "comparison_rows", "format_table", "load_run", "nearest_case",
-           "write_report"]
+__all__ = ["CASES", "FILE_NOTES", "ReportError", "comparison_rows", "described_files", "format_table",
+           "load_run", "nearest_case", "write_report"]

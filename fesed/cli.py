@@ -1,7 +1,7 @@
 """The ``fesed`` command: run, check and list scenes.
 
     fesed run [SCENE] [--out DIR] [--overwrite] [--set key=value ...] [--checkpoint-every T]
-              [--checkpoint-keep N]
+              [--checkpoint-keep N] [--thermo N] [-q | -v] [PETSc options ...]
     fesed run --restart DIR [--set run.t_end=...] [--checkpoint-every T] [--checkpoint-keep N]
     fesed check SCENE [--set key=value ...]
     fesed scenes
@@ -10,7 +10,12 @@
 
 SCENE is a built-in scene name (see ``fesed scenes``) or a path to a .toml file. DEM-only scenes run in
 :mod:`fesed.runs.dem_only`, fluid-only scenes (a ``[fluid]`` table, no particles) in :mod:`fesed.runs.fluid_only`,
-coupled scenes (both) in :mod:`fesed.runs.coupled`.
+coupled scenes (both) in :mod:`fesed.runs.coupled`; the ``run`` command itself is :mod:`fesed.runs.command`.
+PETSc options after the scene (``fesed run stokes-layer -fesed_pressure_ksp_type cg -ksp_monitor``) go into
+PETSc's options database for the run (:mod:`fesed.runs.petsc_options`); so does ``PETSC_OPTIONS``.
+``--thermo N``: a thermo row (step, t, kinetic energy, max overlap / d, contacts; q for a sheet flow) every
+N steps on stdout and in OUT/thermo.csv (:mod:`fesed.runs.thermo`; default every 10 % of the run, 0: none).
+``-q``: only errors and the headline results; ``-v``: also the PETSc options and the phases' time shares.
 Exit status: 0 success (also when grains left the domain and ``coupling.outside`` / ``dem.outside``
 reflected, froze or removed them: status "grains-reflected" / "grains-frozen" / "grains-removed", a
 warning line names them), 2 invalid scene, arguments or output folder, or a folder another run is using
@@ -26,429 +31,22 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import os
 import sys
-import tempfile
-from pathlib import Path
 
-from fesed import __version__
-from fesed.scene.active_terms import active_terms, format_active_terms
-from fesed.runs.checkpoint import (DEFAULT_KEEP, CheckpointError, check_restart, checkpoint_folders, find_restart,
-                              preserve_previous_outputs)
-from fesed.runs.dem_only import OutputDirError, run_dem_scene
+from fesed import __version__, parallel
+from fesed.output.summary import format_check
+from fesed.runs.command import (DEFAULT_SCENE, EXIT_INTERRUPTED, EXIT_OK, QUIET, VERBOSE, NORMAL,
+                                checkpoint_interval, cmd_run, print_error)
+from fesed.runs.checkpoint import DEFAULT_KEEP
+from fesed.runs.control import abort_all
+from fesed.runs.petsc_options import split_petsc_args
+from fesed.runs.plan import fluid_part
+from fesed.scene.checks import derive, derive_fluid
+from fesed.scene.schema import SceneError, choices_text, conditional_text, default_text, is_table_array, type_text
 from fesed.scene.tables import builtin_scenes, load_scene, read_raw, schema_fields
-from fesed.scene.checks import _fluid_dt, derive, derive_fluid, fluid_config
-from fesed.scene.schema import (Interval, SceneError, choices_text, conditional_text, default_text, is_table_array,
-                          out_of_range, type_text)
-from fesed import parallel
-from fesed.runs.control import RunIOError, abort_all
-from fesed.runs.lock import FolderBusyError, FolderLock, folder_entries, lock_folder
-from fesed.output.summary import format_check, format_summary
 
-EXIT_OK, EXIT_INVALID, EXIT_BLOW_UP, EXIT_IO_ERROR, EXIT_INTERRUPTED = 0, 2, 3, 4, 130
-DEFAULT_SCENE = "sheetflow-mini"  # also the default of ./run
-
-
-def _non_empty(path: Path) -> bool:
-    return path.is_dir() and bool(folder_entries(path))  # (a run's lock file alone is not content)
-
-
-def choose_out_dir(
-    scene_name: str, out: str | None, overwrite: bool = False, runs: Path = Path("runs")
-) -> Path:
-    """The output folder for a run, checked but not created.
-
-    ``out`` given: used as is; an existing non-empty folder is an error unless ``overwrite``. Otherwise
-    ``runs/<scene_name>``, or ``runs/<scene_name>-2``, ``-3``, ... if that exists and is not empty.
-    """
-    if out is not None:
-        if not out.strip():
-            raise OutputDirError(f"--out = {out!r}: an empty folder name; give a folder, or leave --out out "
-                                 f"for runs/<scene name>")
-        _check_name_lengths(out)
-        path = Path(out)
-        if path.exists() and not path.is_dir():
-            raise OutputDirError(f"output folder {path} exists and is not a folder")
-        if _non_empty(path) and not overwrite:
-            raise OutputDirError(
-                f"output folder {path} is not empty; choose another --out or add --overwrite "
-                f"(files of the same name are then replaced; nothing is deleted)"
-            )
-    else:
-        path, k = runs / scene_name, 1
-        while path.exists() and (not path.is_dir() or _non_empty(path)):  # an empty folder is reused
-            k += 1
-            path = runs / f"{scene_name}-{k}"
-    _check_writable(path)
-    return path
-
-
-def _check_name_lengths(out: str, option: str = "--out") -> None:
-    """Each component of ``out`` within the file system's name length (NAME_MAX, 255 bytes on Linux)."""
-    for part in Path(out).parts:
-        size = len(os.fsencode(part))
-        if size > 255:
-            raise OutputDirError(f"{option} = {out[:40]!r}...: the component {part[:20]!r}... is {size} "
-                                 "bytes "
-                                 f"long, outside the allowed range [1, 255] bytes of a file name")
-
-
-def _check_writable(path: Path) -> None:
-    """Fail early, naming ``path``, if it (or the folder it will be created in) cannot be written."""
-    existing = path
-    while not existing.exists():
-        existing = existing.parent
-    if not existing.is_dir():
-        raise OutputDirError(f"output folder {path} cannot be created: {existing} is not a folder")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise OutputDirError(f"output folder {path} is not writable ({existing} does not allow writing)")
-    try:  # permissions aside (root, read-only mounts, /sys): try it, with a file that vanishes at once
-        tempfile.TemporaryFile(dir=existing).close()
-    except OSError as e:
-        raise OutputDirError(f"output folder {path} is not writable ({existing}: {e.strerror or e})") \
-            from None
-
-
-def claim_out_dir(
-    scene_name: str, out: str | None, overwrite: bool = False, runs: Path = Path("runs")
-) -> tuple[Path, FolderLock]:
-    """The output folder of a new run (as :func:`choose_out_dir`), created and locked (fesed.runs.lock):
-    (folder, lock). ``out`` given: FolderBusyError if another run holds it, OutputDirError if it is not
-    empty (checked again under the lock); a folder made here is removed again on failure. Default name:
-    ``runs/<scene_name>``, ``-2``, ``-3``, ... skipping folders that are not empty or that another run has
-    claimed (locked), so that runs started at the same instant get different folders."""
-    if out is not None:
-        path = choose_out_dir(scene_name, out, overwrite, runs)
-        return path, _claim(path, overwrite)
-    k = 1
-    while True:
-        path = runs / (scene_name if k == 1 else f"{scene_name}-{k}")
-        k += 1
-        if path.exists() and (not path.is_dir() or _non_empty(path)):
-            continue
-        _check_writable(path)
-        try:
-            return path, _claim(path, False)
-        except FolderBusyError:
-            continue
-        except OutputDirError:
-            if _non_empty(path):  # another run claimed it and has written into it
-                continue
-            raise
-
-
-def _claim(path: Path, overwrite: bool) -> FolderLock:
-    """Create ``path`` if needed and lock it; unless ``overwrite`` it must be empty under the lock (a run
-    that held it may have written into it). On failure a folder made here is removed again."""
-    made = _make_folder(path)
-    try:
-        lock = lock_folder(path)
-    except OutputDirError:
-        _remove_made(path, made)
-        raise
-    if not overwrite and _non_empty(path):
-        lock.release()
-        raise OutputDirError(f"output folder {path} is not empty; choose another --out or add --overwrite "
-                             f"(files of the same name are then replaced; nothing is deleted)")
-    return lock
-
-
-def _make_folder(path: Path) -> Path | None:
-    """Create ``path`` with its parents; the topmost folder created (None if it existed)."""
-    top = None
-    for p in reversed([path, *path.parents]):
-        if not p.exists():
-            top = p
-            break
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise OutputDirError(f"output folder {path} cannot be created: {e.strerror or e}") from None
-    return top
-
-
-def _remove_made(path: Path, top: Path | None) -> None:
-    """Remove the empty folders from ``path`` up to ``top`` made by :func:`_make_folder`."""
-    if top is None:
-        return
-    for p in [path, *path.parents]:
-        try:
-            p.rmdir()
-        except OSError:
-            return
-        if p == top:
-            return
-
-
-def _error(message: object) -> int:
-    print(f"fesed: error: {message}", file=sys.stderr)
-    return EXIT_INVALID
-
-
-def _run_dt(scene) -> float:
-    """The step a run counts (and checkpoints) in: the DEM's, or the fluid's in fluid and coupled runs [s]."""
-    return scene.dem.dt if scene.kind == "dem" else _fluid_dt(fluid_config(scene.fluid))
-
-
-def checkpoint_interval(text: str | None, scene) -> float | None:
-    """``--checkpoint-every`` as seconds of simulated time (None: no checkpoints); SceneError if it is not a
-    finite number of at least one time step."""
-    if text is None:
-        return None
-    try:
-        every = float(text)
-    except ValueError:
-        raise SceneError(f"--checkpoint-every = {text!r} is not a number: give the interval in simulated "
-                         f"seconds (units: s), e.g. --checkpoint-every 0.01") from None
-    dt = _run_dt(scene)
-    if not math.isfinite(every) or every < dt * (1 - 1e-9):
-        raise SceneError(out_of_range("--checkpoint-every", every, Interval(dt), "s",
-                                      "at least one time step of the run"))
-    return every
-
-
-def checkpoint_keep(text: str | None, every: float | None, default: int = DEFAULT_KEEP) -> int:
-    """``--checkpoint-keep`` as the number of newest checkpoints a run keeps (``default`` if not given);
-    SceneError if it is not an integer of at least 1, or given without checkpoints."""
-    if text is None:
-        return default
-    try:
-        keep = int(text.strip())
-    except ValueError:
-        raise SceneError(f"--checkpoint-keep = {text!r} is not an integer: give how many of the newest "
-                         f"checkpoints to keep, in the allowed range [1, inf), e.g. --checkpoint-keep 3") \
-            from None
-    if keep < 1:
-        raise SceneError(out_of_range("--checkpoint-keep", keep, Interval(1), None,
-                                      "the number of newest checkpoints kept (at least the newest)"))
-    if every is None:
-        raise SceneError(f"--checkpoint-keep = {keep} without --checkpoint-every: no checkpoints are "
-                         f"written; add --checkpoint-every T")
-    return keep
-
-
-def _prepare_restart(args: argparse.Namespace):
-    """(scene, folder, checkpoint, interval, keep, skipped, folders) of ``--restart DIR``, everything checked
-    before anything is written; SceneError / CheckpointError / OutputDirError naming the problem. The
-    checkpoint is the newest intact one; ``skipped`` names the newer corrupt ones (the caller reports them
-    once the folder is locked); ``folders``: the checkpoint folders as listed then."""
-    if not args.restart.strip():
-        raise CheckpointError(f"--restart = {args.restart!r}: an empty folder name; give the run folder")
-    _check_name_lengths(args.restart, "--restart")
-    run_dir = Path(args.restart)
-    if args.scene is not None:
-        raise SceneError(f"SCENE = {args.scene!r} with --restart {run_dir}: give one of them (a restart "
-                         f"reads {run_dir / 'scene.toml'})")
-    if args.out is not None:
-        raise SceneError(f"--out = {args.out!r} with --restart {run_dir}: a restart continues in its own "
-                         f"folder; leave --out out")
-    if not run_dir.is_dir():
-        raise CheckpointError(f"--restart = {str(run_dir)!r}: no such folder")
-    restart, skipped = find_restart(run_dir)
-    scene = load_scene(run_dir / "scene.toml", args.overrides)
-    text = args.checkpoint_every
-    if text is None:  # go on at the checkpointed run's interval
-        text = repr(restart.meta["checkpoint_every"])
-    every = checkpoint_interval(text, scene)
-    keep = checkpoint_keep(args.checkpoint_keep, every,
-                           int(restart.meta.get("checkpoint_keep", DEFAULT_KEEP)))
-    comm = parallel.world()
-    errs = check_restart(restart, scene, ranks=1 if comm is None else comm.Get_size())
-    if errs:
-        raise SceneError(errs, f"--restart {run_dir}")
-    _check_writable(run_dir)
-    return scene, run_dir, restart, every, keep, skipped, checkpoint_folders(run_dir)
-
-
-def cmd_run(args: argparse.Namespace) -> int:
-    """Validate, claim and lock the output folder (or read the checkpoint to restart from and lock its
-    folder), then run and summarise; the lock is held until the run has ended."""
-    restart, held = None, {}  # held["lock"]: this run's FolderLock (rank 0's under mpirun)
-    comm = parallel.world()
-    try:
-        if args.restart is not None:
-            prepared = _lock_restart(args, _prepare_restart(args), held)
-            scene, out_dir, restart, every, keep, skipped = prepared
-            _check_outside_policy(scene)
-            if skipped:
-                print(f"fesed: warning: skipped corrupt checkpoint(s): {'; '.join(skipped)}; restarting from "
-                      f"the newest intact one, {restart.path} (t = {restart.meta['time']:.6g} s)",
-                      file=sys.stderr)
-        else:
-            scene = load_scene(DEFAULT_SCENE if args.scene is None else args.scene, args.overrides)
-            every = checkpoint_interval(args.checkpoint_every, scene)
-            keep = checkpoint_keep(args.checkpoint_keep, every)
-            _check_outside_policy(scene)
-
-            def claim():
-                path, held["lock"] = claim_out_dir(scene.name, args.out, args.overwrite)
-                return path
-
-            # under mpirun rank 0 claims (runs/<name>-k must be the same folder on every rank)
-            out_dir = parallel.on_root(comm, claim)
-    except (SceneError, OutputDirError, CheckpointError) as e:
-        if "lock" in held:
-            held.pop("lock").release()
-        return _error(e)
-    try:
-        return _run_locked(scene, out_dir, restart, every, keep, args)
-    finally:
-        if "lock" in held:
-            held["lock"].release()
-
-
-def _lock_restart(args: argparse.Namespace, prepared: tuple, held: dict) -> tuple:
-    """Lock the folder of a checked ``--restart`` (rank 0, into ``held["lock"]``) and return ``prepared``,
-    checked again if another run wrote a newer checkpoint there before the lock was taken."""
-    comm = parallel.world()
-    seen = prepared[-1]  # the checkpoint folders as _prepare_restart listed them
-
-    def take():
-        held["lock"] = lock_folder(prepared[1])
-        return checkpoint_folders(prepared[1]) != seen
-
-    if not parallel.on_root(comm, take):
-        return prepared[:-1]
-    try:
-        return _prepare_restart(args)[:-1]
-    except Exception:
-        if "lock" in held:
-            held.pop("lock").release()
-        raise
-
-
-def _run_locked(scene, out_dir: Path, restart, every, keep, args: argparse.Namespace) -> int:
-    """Run ``scene`` into the claimed (locked) ``out_dir``; the exit status."""
-    args.ck = {"checkpoint_every": every, "checkpoint_keep": keep, "restart": restart}
-    print("fesed: " + format_active_terms(active_terms(scene)), flush=True)
-    comm = parallel.world()
-    # (under mpirun: DEM-only scenes: slab-decomposed DEM; fluid-only scenes: DOLFINx's mesh; coupled 1DV
-    # column: the column on every rank, the DEM in slabs; coupled channel: mesh and DEM in the same x slabs)
-    if restart is not None:
-        kept = parallel.on_root(comm, preserve_previous_outputs, out_dir,
-                                len(restart.meta.get("restarts", [])) + 1)
-        print(f"fesed: restarting {scene.name} from {restart.path} (t = {restart.meta['time']:.6g} s, step "
-              f"{restart.meta['step']})" + (f"; previous {', '.join(kept)} kept" if kept else ""), flush=True)
-    try:
-        if scene.kind == "fluid":
-            return _run_fluid(scene, out_dir, args)
-        if scene.kind == "coupled":
-            return _run_coupled(scene, out_dir, args)
-        return _run_dem(scene, out_dir, args)
-    except RunIOError as e:  # an output could not be written mid-run; summary.json says so where it could
-        print(f"fesed: error: {e}", file=sys.stderr)
-        return EXIT_IO_ERROR
-
-
-def _run_dem(scene, out_dir: Path, args: argparse.Namespace) -> int:
-    """Run a DEM-only scene (fesed.runs.dem_only); exit 3 on a blow-up."""
-    derived = derive(scene)
-    for warning in derived.warnings:
-        print(f"fesed: warning: {warning}", file=sys.stderr)
-    print(
-        f"fesed: {scene.name}: {derived.n_particles} particles, {derived.nsteps} steps of "
-        f"dt = {scene.dem.dt:.4g} s = t_c/{1 / derived.dt_over_tc:.1f}, output in {out_dir}"
-    )
-    try:
-        summary = run_dem_scene(scene, out_dir, progress=not args.no_progress, **args.ck)
-    except OutputDirError as e:
-        return _error(e)
-    return _exit_status(summary, format_summary(summary))
-
-
-def _check_outside_policy(scene) -> None:
-    """SceneError if the scene's outside policy (fesed.runs.outside) cannot run on this many MPI ranks."""
-    from fesed.runs.outside import mpi_problem
-
-    comm = parallel.world()
-    ranks = 1 if comm is None else comm.Get_size()
-    if scene.kind == "coupled":
-        problem = mpi_problem(scene.coupling.outside, "coupling.outside", ranks)
-    elif scene.kind == "dem":
-        problem = mpi_problem(scene.dem.outside, "dem.outside", ranks)
-    else:
-        problem = None
-    if problem:
-        raise SceneError(problem)
-
-
-def _exit_status(summary: dict, text: str) -> int:
-    """Print a finished run's summary ``text``; exit 3 on a blow-up, a solver failure or grains outside
-    under the policy "error" (its message on stderr), 130 when interrupted, else 0; a warning line when
-    grains left the domain and were reflected, frozen or removed."""
-    from fesed.runs.outside import STOPPED
-
-    print(text)
-    failure = summary.get("blow_up") or summary.get("failure")
-    if summary["status"] in ("blow-up", "solver-failure"):
-        print(f"fesed: error: {failure['message']}", file=sys.stderr)
-        return EXIT_BLOW_UP
-    outside = summary.get("outside") or {}
-    if summary["status"] == STOPPED:
-        print(f"fesed: error: {outside['message']}", file=sys.stderr)
-        return EXIT_BLOW_UP
-    if outside.get("count"):
-        print(f"fesed: warning: {outside['message']}; status {summary['status']}", file=sys.stderr)
-    ck = summary.get("checkpoints") or {}
-    if summary["status"] == "interrupted" and ck.get("last"):
-        print(f"fesed: interrupted at t = {summary['time_reached']:.6g} s; checkpoint {ck['last']}; continue "
-              f"with: {ck['restart_command']}", file=sys.stderr)
-    return EXIT_INTERRUPTED if summary["status"] == "interrupted" else EXIT_OK
-
-
-def _run_fluid(scene, out_dir: Path, args: argparse.Namespace) -> int:
-    """Run a fluid-only scene: print the active models, run, summarise; exit 3 on a solver failure."""
-    from fesed.runs.fluid_only import format_fluid_start, format_fluid_summary, run_fluid_scene
-
-    derived = derive_fluid(scene)
-    for warning in derived.warnings:
-        print(f"fesed: warning: {warning}", file=sys.stderr)
-    print(format_fluid_start(scene, derived, out_dir), flush=True)
-    try:
-        summary = run_fluid_scene(scene, out_dir, progress=not args.no_progress, **args.ck)
-    except OutputDirError as e:
-        return _error(e)
-    return _exit_status(summary, format_fluid_summary(summary))
-
-
-def _run_coupled(scene, out_dir: Path, args: argparse.Namespace) -> int:
-    """Run a coupled CFD-DEM scene (fesed.runs.coupled); exit 3 on a blow-up or a solver failure."""
-    from fesed.runs.coupled import format_coupled_summary, run_coupled_scene
-
-    derived = derive(scene)
-    for warning in derived.warnings:
-        print(f"fesed: warning: {warning}", file=sys.stderr)
-    c = scene.coupling
-    dt_f = _fluid_dt(fluid_config(scene.fluid))
-    print(
-        f"fesed: {scene.name}: coupled CFD-DEM ({scene.fluid.mode}), {derived.n_particles} particles, "
-        f"fluid dt = {dt_f:.4g} s with {round(dt_f / scene.dem.dt)} DEM sub-steps of {scene.dem.dt:.4g} s "
-        f"(t_c/{1 / derived.dt_over_tc:.1f}), drag {c.drag}, output in {out_dir}",
-        flush=True,
-    )
-    try:
-        summary = run_coupled_scene(scene, out_dir, progress=not args.no_progress, **args.ck)
-    except OutputDirError as e:
-        return _error(e)
-    except RunIOError:
-        raise
-    except Exception as e:  # the fluid solver or the coupling failed; summary.json records it
-        print(f"fesed: error: coupled run failed: {type(e).__name__}: {e}{_restart_hint(out_dir)}",
-              file=sys.stderr)
-        return EXIT_BLOW_UP
-    return _exit_status(summary, format_coupled_summary(summary))
-
-
-def _restart_hint(out_dir: Path) -> str:
-    """"; <how to go on with a smaller step>" from a failed run's summary.json, or ""."""
-    import json
-
-    try:
-        hint = json.loads((out_dir / "summary.json").read_text()).get("restart")
-    except (OSError, ValueError):
-        return ""
-    return f"; {hint}" if hint else ""
+__all__ = ["DEFAULT_SCENE", "build_parser", "checkpoint_interval", "main", "parse_args"]
 
 
 def cmd_check(args: argparse.Namespace) -> int:
@@ -456,7 +54,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     try:
         scene = load_scene(args.scene, args.overrides)
     except SceneError as e:
-        return _error(e)
+        return print_error(e)
     if scene.particles is not None:
         print(format_check(scene, derive(scene)))
     if scene.fluid is not None:
@@ -465,7 +63,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(format_fluid_check(scene, derive_fluid(scene)))
     if scene.kind == "coupled":
         c = scene.coupling
-        n = round(_fluid_dt(fluid_config(scene.fluid)) / scene.dem.dt)
+        n = round(fluid_part(scene.fluid).dt / scene.dem.dt)
         print(
             f"coupling: drag {c.drag}, lift {c.lift}, pressure gradient {c.pressure_gradient}, buoyancy "
             f"{c.buoyancy}, added mass {c.added_mass}; {n} DEM sub-steps per fluid step; averaging "
@@ -510,7 +108,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     try:
         path = write_report(args.run_dir)
     except ReportError as e:
-        return _error(e)
+        return print_error(e)
     print(f"fesed: report written to {path}")
     return EXIT_OK
 
@@ -530,7 +128,11 @@ def build_parser() -> argparse.ArgumentParser:
     }
 
     run = sub.add_parser(
-        "run", help="run a scene", description="Run a scene; snapshots and summary.json go to --out."
+        "run", help="run a scene", description="Run a scene; snapshots and summary.json go to --out.",
+        epilog="PETSc options may follow the scene, e.g. `fesed run stokes-layer -fesed_pressure_ksp_type cg "
+        "-ksp_monitor`: they go into PETSc's options database for the run; each sub-solve reads those of its "
+        "prefix fesed_<sub-solve>_ (fesed_momentum_, fesed_pressure_, fesed_column_momentum_, ...). The "
+        "environment variable PETSC_OPTIONS works too; options on the command line win.",
     )
     run.add_argument(
         "scene",
@@ -546,6 +148,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--set", **overrides)
     run.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    loud = run.add_mutually_exclusive_group()
+    loud.add_argument("-q", "--quiet", dest="verbosity", action="store_const", const=QUIET, default=NORMAL,
+                      help="print only errors and the headline results (no start lines, warnings, thermo "
+                      "rows or progress bar)")
+    loud.add_argument("-v", "--verbose", dest="verbosity", action="store_const", const=VERBOSE,
+                      help="print more: the PETSc options given, the wall-time shares of the phases")
+    run.add_argument(
+        "--thermo", metavar="N", type=_thermo_every, default=None,
+        help="a thermo row every N steps (DEM steps in DEM runs, coupling steps in coupled runs) on stdout "
+        "and in OUT/thermo.csv: step, t, kinetic energy, max overlap / d, contacts (and q for a sheet flow); "
+        "default every 10 %% of the run; 0: none",
+    )
     run.add_argument(
         "--checkpoint-every", metavar="T", default=None,
         help="write a checkpoint (the complete state, atomically) every T seconds of simulated time, at the "
@@ -583,9 +197,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _thermo_every(text: str) -> int:
+    """``--thermo N`` as an integer >= 0 (argparse type)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--thermo = {text!r} is not an integer: give the rows' interval in "
+                                         f"steps, in the allowed range [0, inf) (0: no thermo)") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"--thermo = {n} is outside the allowed range [0, inf) (steps "
+                                         f"between thermo rows; 0: none)")
+    return n
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The parsed command line; for ``run``, the PETSc options after the scene in ``args.petsc`` (name ->
+    value or None, fesed.runs.petsc_options)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    petsc = {}
+    if argv and argv[0] == "run":
+        rest, petsc = split_petsc_args(argv[1:])
+        argv = ["run", *rest]
+    args = build_parser().parse_args(argv)
+    args.petsc = petsc
+    return args
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``fesed`` command; returns the exit status."""
-    args = build_parser().parse_args(argv)
+    args = parse_args(argv)
     with parallel.serial_mpi_defaults():
         return _main(args)
 

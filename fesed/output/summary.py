@@ -91,8 +91,30 @@ def _threads_text(threads: int | str) -> str:
     return f"{resolve_threads(threads)} thread(s)" + (" (auto)" if threads == "auto" else "")
 
 
-def format_summary(summary: dict) -> str:
-    """A few lines describing a finished run (from the dict that run_dem_scene returns)."""
+def format_thermo(thermo: dict | None) -> str | None:
+    """One line on a run's last thermo row (summary.json ``thermo``, fesed.runs.thermo), or None."""
+    last = (thermo or {}).get("last")
+    if not last:
+        return None
+    def g(v, spec):
+        return "n/a" if v is None else format(v, spec)
+
+    text = (f"at step {last['step']}: kinetic energy {g(last['kinetic_energy_J'], '.4g')} J, max overlap "
+            f"{g(last['max_overlap_d'], '.3g')} d, {last['contacts']} contacts")
+    if last.get("q_m2_s") is not None:
+        text += f", q = {last['q_m2_s']:.4g} m^2/s"
+    return text + f" ({thermo['file']}, every {thermo['every_steps']} steps)"
+
+
+def format_shares(timers: dict, total: float) -> str:
+    """The wall-time shares of a run's top-level phases (``timers_s`` without dotted sub-timers) [%]."""
+    parts = [f"{k} {100 * v / total:.0f}%" for k, v in timers.items() if "." not in k and total > 0 and v > 0]
+    return "phases: " + ", ".join(parts)
+
+
+def format_summary(summary: dict, verbose: bool = False) -> str:
+    """A few lines describing a finished run (from the dict that run_dem_scene returns); ``verbose``: with
+    the phases' shares of the wall time."""
     lines = [
         (
             f"{summary['scene_name']}: {summary['status']} after {summary['nsteps']} of "
@@ -119,6 +141,11 @@ def format_summary(summary: dict) -> str:
         )
     elif col:
         lines.append("  collision: the particles never touched")
+    thermo = format_thermo(summary.get("thermo"))
+    if thermo:
+        lines.append(f"  {thermo}")
+    if verbose:
+        lines.append(f"  {format_shares(summary['timers_s'], summary['wall_time_s'])}")
     if summary.get("checkpoints"):
         lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
     if summary.get("blow_up"):

@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -57,93 +56,21 @@ from fesed.scene.active_terms import active_terms
 from fesed.runs.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
                               start_checkpointing)
 from fesed.runs.outside import STOPPED, GrainsOutside
-from fesed.runs.dem_only import (_timed, blow_up_report, build_dem, find_blow_up, mpi_summary, prepare_out_dir,
-                             write_snapshot)
+from fesed.runs.coupled_build import (build_simulation, coupling_config, fluid_force_point_data,  # noqa: F401
+                                     make_simulation)
+from fesed.runs.dem_only import blow_up_report, find_blow_up, mpi_summary, prepare_out_dir, write_snapshot
+from fesed.runs.plan import RunPlan, plan_run
 from fesed.runs.progress import Progress
+from fesed.runs.thermo import start_thermo
+from fesed.runs.timers import timed
 from fesed.runs.control import execute
 from fesed.scene.tables import Scene
-from fesed.scene.checks import derive, fluid_config, resolve_threads
-from fesed.sheetflow.run import SheetFlowRun, is_sheetflow
+from fesed.scene.checks import Derived, derive
+from fesed.sheetflow.run import SheetFlowRun
 from fesed.output.summary import platform_info, threads_info, write_summary
 from fesed.output.vtk import ParticleSeries
 
 SETTLING_PLOT, BED_PLOT = "settling.png", "bed.png"
-FORCE_OUTPUT = ("drag", "lift", "pressure", "buoyancy", "added_mass")
-
-
-def fluid_force_point_data(n: int, forces: dict) -> dict:
-    """The fluid force components of the last coupling step per particle [N] (zero when off) and their sum
-    ``fluid_force``, as extra snapshot point data."""
-    data = {name: np.asarray(forces.get(name, np.zeros((n, 3))), dtype=np.float64) for name in FORCE_OUTPUT}
-    data["fluid_force"] = sum(data.values())
-    return data
-
-
-def coupling_config(scene: Scene):
-    """The ``fesed.coupling.loop.CouplingConfig`` of a coupled scene."""
-    from fesed.coupling.averaging import AveragingParams
-    from fesed.closures import FluidForceConfig
-    from fesed.coupling.loop import CouplingConfig
-
-    c = scene.coupling
-    forces = FluidForceConfig(
-        drag=None if c.drag == "none" else c.drag,
-        lift=c.lift,
-        pressure_gradient=c.pressure_gradient,
-        buoyancy=c.buoyancy,
-        added_mass=c.added_mass,
-        gravity=tuple(scene.body.gravity),
-    )
-    from fesed.closures.dispersion import TurbulentDispersion
-
-    avg = AveragingParams(bandwidth=c.bandwidth, steps=c.averaging_steps, cap=c.eps_s_cap)
-    dispersion = (TurbulentDispersion(time_scale=c.dispersion_time_scale, seed=c.dispersion_seed)
-                  if c.dispersion else None)
-    return CouplingConfig(forces=forces, averaging=avg, threads=resolve_threads(c.threads),
-                          implicit_drag=c.implicit_drag, dispersion=dispersion, outside=c.outside)
-
-
-def build_simulation(scene: Scene, particles: dict | None = None, comm=None):
-    """The ``CoupledSimulation`` of a coupled scene: 1DV column (``ColumnFluid``) or VANS channel
-    (``ChannelFluid``, as :func:`fesed.coupling.build.channel_simulation` builds it). ``particles``: the
-    initial particle arrays (as :func:`fesed.runs.dem_only.initial_particles`; None: the scene's). ``comm``: an
-    mpi4py communicator of several ranks for a slab-decomposed DEM (fesed.coupling.loop): with the channel, its
-    mesh is partitioned in x slabs of whole cell columns (ghost columns as wide as the DEM skin,
-    ``fesed.fluid.mesh.x_slab_partition``) and the DEM gets the same cuts, fixed."""
-    from fesed.coupling.loop import ChannelFluid, ColumnFluid, CoupledSimulation
-
-    cfg = fluid_config(scene.fluid)
-    dom = scene.domain
-    cuts = None
-    if scene.fluid.mode != "column":
-        from fesed.fluid import VANSChannel
-        from fesed.fluid.mesh import x_slab_partition
-
-        with x_slab_partition(ghost_width=scene.dem.skin):
-            channel = VANSChannel(cfg, comm=comm if comm is not None else _world(), eps_f=True,
-                                  particle_flux=True, force=True)
-        if channel.domain.x_cuts is not None:  # (several ranks) the DEM's slabs are the mesh's
-            cuts = channel.domain.x_cuts[1:-1]
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="DEM time step")
-        dem = build_dem(scene, particles=particles, comm=comm, cuts=cuts)
-    if scene.fluid.mode == "column":
-        from fesed.column import ColumnSolver
-
-        area = (dom.hi[0] - dom.lo[0]) * (dom.hi[2] - dom.lo[2])
-        fluid = ColumnFluid(ColumnSolver(cfg, implicit_drag=scene.coupling.implicit_drag), area,
-                            q=scene.coupling.inflow)
-    else:
-        depth = None if cfg.depth is not None else dom.hi[2] - dom.lo[2]
-        fluid = ChannelFluid(channel.solver, body_force=channel.body_force,
-                             depth=depth)
-    return CoupledSimulation(fluid, dem, coupling_config(scene))
-
-
-def _world():
-    from mpi4py import MPI
-
-    return MPI.COMM_WORLD
 
 
 def _fluid_velocity(fluid):
@@ -163,7 +90,9 @@ def _fluid_nonfinite(fluid):
 
 def run_coupled_scene(scene: Scene, out_dir: str | Path, progress: bool = True, *,
                       checkpoint_every: float | None = None, restart: Restart | None = None,
-                      checkpoint_keep: int | None = None) -> dict:
+                      checkpoint_keep: int | None = None, thermo_every: int | None = None,
+                      thermo_echo: bool = False, plan: RunPlan | None = None,
+                      derived: Derived | None = None) -> dict:
     """Run a coupled scene with snapshots and a summary in ``out_dir`` (created); returns the summary.
 
     ``status``: "ok", "blow-up" (NaN/Inf or a speed above dem.max_speed), "grains-outside" (grains left
@@ -171,10 +100,13 @@ def run_coupled_scene(scene: Scene, out_dir: str | Path, progress: bool = True, 
     "grains-frozen", "grains-removed" (the run went on under that policy and grains were handled; its
     ``outside`` block counts them, fesed.runs.outside), "interrupted" or "error" (the solver raised; re-raised
     once the summary is written). ``checkpoint_every`` [s], ``checkpoint_keep`` and ``restart``: as
-    :func:`fesed.runs.dem_only.run_dem_scene` (checkpoints at coupling steps).
+    :func:`fesed.runs.dem_only.run_dem_scene` (checkpoints at coupling steps); ``thermo_every`` [coupling
+    steps] and ``thermo_echo``: as there (fesed.runs.thermo; with the sheet-flow q column). ``plan`` and
+    ``derived``: the scene's fesed.runs.plan.RunPlan and fesed.scene.checks.derive if the caller has them.
     """
     return execute(CoupledRun(scene, Path(out_dir), progress=progress, checkpoint_every=checkpoint_every,
-                              restart=restart, checkpoint_keep=checkpoint_keep))
+                              restart=restart, checkpoint_keep=checkpoint_keep, thermo_every=thermo_every,
+                              thermo_echo=thermo_echo, plan=plan, derived=derived))
 
 
 class CoupledRun:
@@ -182,10 +114,13 @@ class CoupledRun:
 
     def __init__(self, scene: Scene, out_dir: Path, *, progress: bool = True,
                  checkpoint_every: float | None = None, restart: Restart | None = None,
-                 checkpoint_keep: int | None = None):
+                 checkpoint_keep: int | None = None, thermo_every: int | None = None,
+                 thermo_echo: bool = False, plan: RunPlan | None = None, derived: Derived | None = None):
         self._wall0 = time.perf_counter()
         self.scene, self.out_dir = scene, out_dir
-        self.derived = derive(scene)
+        # the scene read once, here: the modules below get their parts (fesed.runs.plan)
+        self.plan = plan_run(scene) if plan is None else plan
+        self.derived = derive(scene) if derived is None else derived
         self.timers = dict.fromkeys(["setup", "output", "checks", "measure"], 0.0)
         self.status, self.blow_up, self.error, self.step = "ok", None, None, 0
         self.outside_stop = None  # the report of grains that left the fluid under coupling.outside = "error"
@@ -193,13 +128,13 @@ class CoupledRun:
         self.sheetflow = None  # fesed.sheetflow.run.SheetFlowRun of a scene with [particles.bed]
         # several MPI ranks (mpirun): the slab-decomposed DEM, the column on every rank, files from rank 0
         self.comm = parallel.world()
-        with _timed(self.timers, "setup"):
+        with timed(self.timers, "setup"):
             parallel.on_root(self.comm, prepare_out_dir, out_dir, scene)
-            if is_sheetflow(scene):
-                with _timed(self.timers, "bed"):
-                    self.sheetflow = SheetFlowRun(scene, out_dir, comm=self.comm)
-            self.sim = build_simulation(scene, self.sheetflow.particles() if self.sheetflow else None,
-                                        comm=self.comm)
+            if self.plan.sheetflow is not None:
+                with timed(self.timers, "bed"):
+                    self.sheetflow = SheetFlowRun(self.plan.sheetflow, out_dir, comm=self.comm)
+            self.sim = make_simulation(self.plan, self.sheetflow.particles() if self.sheetflow else None,
+                                       comm=self.comm)
             if self.sheetflow:
                 self.sheetflow.attach(self.sim, restoring=restart is not None)
             fluid = self.sim.fluid
@@ -233,6 +168,8 @@ class CoupledRun:
         start_checkpointing(self, Checkpointer(out_dir, checkpoint_every, self.dt_f, "coupled", scene, restart,
                                                comm=self.comm, keep=checkpoint_keep)
                             if checkpoint_every else None, restart)
+        self.thermo = start_thermo(out_dir, thermo_every, self.nsteps, sheetflow=self.sheetflow is not None,
+                                   comm=self.comm, echo=thermo_echo, bar=self.bar, start_step=self.step)
 
     # ---- checkpoints -----------------------------------------------------------------------------------
     def checkpoint_state(self) -> dict:
@@ -264,7 +201,7 @@ class CoupledRun:
 
     def _checkpoint(self) -> None:
         self.timers.setdefault("checkpoint", 0.0)  # (in every checkpoint's timers, the first one's too)
-        with _timed(self.timers, "checkpoint"):
+        with timed(self.timers, "checkpoint"):
             wall = self._wall_before + time.perf_counter() - self._wall0
             self.ckpt.write(self.checkpoint_state(), self.step, self.sim.t, wall)
 
@@ -277,6 +214,7 @@ class CoupledRun:
             self._consistent, self._output_pending = True, True
             self._write_outputs()
             self._output_pending = False
+        self._thermo_row()
         tick = max(1, self.nsteps // 100)
         while self.step < self.nsteps:
             self._consistent = False
@@ -284,6 +222,8 @@ class CoupledRun:
             # samples at the chunk ends of the run without checkpoints, so that checkpoints change nothing
             natural = min(next_output, self._chunk_start + tick)
             target = natural if self.ckpt is None else min(natural, self.ckpt.next_step(self.step))
+            if self.thermo is not None:  # (sim.run's chunks join bit for bit: rows change nothing)
+                target = min(target, self.thermo.next_step(self.step))
             try:
                 sim.run(steps=target - self.step,
                         callback=self.sheetflow.after_step if self.sheetflow else None)
@@ -301,7 +241,7 @@ class CoupledRun:
                 self.status, self.step = "solver-failure", int(sim.steps)
                 return
             self.step = target
-            with _timed(self.timers, "checks"):
+            with timed(self.timers, "checks"):
                 bad = find_blow_up(sim.dem, self.scene.dem.max_speed)
                 fluid_bad = None if bad is not None else _fluid_nonfinite(sim.fluid)
                 bad = bad or (fluid_bad and fluid_bad.at(self.step, sim.t).blow_up_dict())
@@ -310,10 +250,12 @@ class CoupledRun:
                 return
             if target == natural:
                 self._chunk_start = target
-                with _timed(self.timers, "measure"):
+                with timed(self.timers, "measure"):
                     self._sample()
                 if target == next_output:
                     self._output_step()
+            if self.thermo is not None and self.thermo.due(target, self.nsteps):
+                self._thermo_row()
             self._consistent = True
             if self.ckpt is not None and self.ckpt.due(self.step):
                 self._checkpoint()
@@ -321,6 +263,15 @@ class CoupledRun:
             # (under MPI a Ctrl-C may reach some ranks only: all stop at this chunk or none)
             if self.defer_interrupt and parallel.any_rank(self.comm, self.stop_requested):
                 raise KeyboardInterrupt
+
+    def _thermo_row(self) -> None:
+        """A row of thermo.csv now (fesed.runs.thermo), with the sheet-flow recorder's latest q."""
+        if self.thermo is None:
+            return
+        rec = self.sheetflow.recorder if self.sheetflow else None
+        q = rec.series["q_fluid_m2_s"][-1] if rec is not None and rec.series["q_fluid_m2_s"] else None
+        with timed(self.timers, "thermo"):
+            self.thermo.record(self.step, self.sim.t, self.sim.dem, q)
 
     def _stop_outside(self, e: GrainsOutside) -> None:
         """Stop at the step whose start found grains outside the fluid (coupling.outside = "error")."""
@@ -338,7 +289,7 @@ class CoupledRun:
         """The outputs of an output step (``first``: the run's first, with its history record): profiles
         first, in memory, then the files. The state is complete before the files: a checkpoint taken when
         they fail (an I/O error, fesed.runs.control) records them as pending, and the restart writes them."""
-        with _timed(self.timers, "output"):
+        with timed(self.timers, "output"):
             self._record_profiles()
         if first:
             self._record_history()
@@ -350,7 +301,7 @@ class CoupledRun:
         sim = self.sim
         n = len(self.series.entries) if self.series else 0
         try:
-            with _timed(self.timers, "output"):
+            with timed(self.timers, "output"):
                 if self.series is not None:
                     forces = fluid_force_point_data(sim.dem.n, sim.forces)
                     write_snapshot(self.series, sim.dem, sim.t, extra=forces)
@@ -470,7 +421,7 @@ class CoupledRun:
                 and self.ckpt.last_step != self.step):
             self._checkpoint()  # the end (to extend the run), where Ctrl-C stopped it or grains left
         self.status = sim.outside.status(self.status)
-        with _timed(self.timers, "measure"):
+        with timed(self.timers, "measure"):
             measurements = self.measurements() if self.status not in ("blow-up", "solver-failure") else {}
         if self.status not in ("blow-up", "solver-failure") and scene.output.plots:
             t0 = time.perf_counter()
@@ -538,7 +489,7 @@ class CoupledRun:
         if self.ckpt is not None:
             summary["checkpoints"] = self.ckpt.summary()
         if self.sheetflow:
-            with _timed(timers, "sheetflow"):
+            with timed(timers, "sheetflow"):
                 summary.update(self.sheetflow.finish(self.status))
             summary["warnings"] += summary["sheetflow_warnings"]
         if self.blow_up:
@@ -549,8 +500,30 @@ class CoupledRun:
             summary["restart"] = instability_advice(self.out_dir, scene, True, self.ckpt)
         if self.comm is not None:
             summary["mpi"] = mpi_summary(sim.dem)
+        summary["thermo"] = self.thermo.summary() if self.thermo is not None else None
         parallel.on_root(self.comm, write_summary, self.out_dir / "summary.json", summary)
+        if self.sheetflow and "transport" in summary:
+            self._write_report(summary)
         return summary
+
+    def _write_report(self, summary: dict) -> None:
+        """report.md of a sheet-flow run (fesed.sheetflow.report, what ``fesed report`` writes), after
+        summary.json (which it reads); its name goes into summary.json's ``report``. A failure is a warning,
+        never a failed run. Rank 0 writes."""
+        from fesed.sheetflow.report import write_report
+
+        def write():
+            try:
+                return write_report(self.out_dir).name, None
+            except Exception as e:  # noqa: BLE001 - the report never fails a run
+                return None, f"report.md not written: {type(e).__name__}: {e}"
+
+        with timed(summary["timers_s"], "report"):
+            name, problem = parallel.on_root(self.comm, write)
+        summary["report"] = name
+        if problem:
+            summary["warnings"].append(problem)
+        parallel.on_root(self.comm, write_summary, self.out_dir / "summary.json", summary)
 
 
     # ---- plots -----------------------------------------------------------------------------------------
@@ -608,16 +581,20 @@ class CoupledRun:
         return sol.t, sol.y[0]
 
 
-def format_coupled_summary(summary: dict) -> str:
-    """A few lines for the terminal."""
+def format_coupled_summary(summary: dict, verbose: bool = False) -> str:
+    """A few lines for the terminal: the run, its headline results (settling velocity, bed, or the sheet
+    flow's transport), the last thermo row and the outputs; ``verbose``: the phases' shares too."""
+    from fesed.output.summary import format_checkpoints, format_thermo
+
     c = summary["coupling"]
     lines = [
         f"fesed: {summary['scene_name']}: {summary['status']}, t = {summary['time_reached']:.4g} s, "
         f"{summary['coupling_steps']} coupling steps x {c['substeps']} DEM sub-steps, wall "
         f"{summary['wall_time_s']:.1f} s",
     ]
-    shares = summary["timing_shares"]
-    lines.append("  phases: " + ", ".join(f"{k[:-6]} {100 * v:.0f}%" for k, v in shares.items()))
+    if verbose:
+        shares = summary["timing_shares"]
+        lines.append("  phases: " + ", ".join(f"{k[:-6]} {100 * v:.0f}%" for k, v in shares.items()))
     m = summary["measurements"]
     if "settling" in m:
         s = m["settling"]
@@ -633,12 +610,47 @@ def format_coupled_summary(summary: dict) -> str:
             f"vs buoyant weight per area {b['buoyant_weight_per_area_Pa']:.4g} Pa (ratio "
             f"{b['pressure_drop_over_weight']:.4f})"
         )
+    lines += [f"  {line}" for line in format_sheetflow_headline(summary)]
+    thermo = format_thermo(summary.get("thermo"))
+    if thermo:
+        lines.append(f"  {thermo}")
     if summary.get("checkpoints"):
-        from fesed.output.summary import format_checkpoints
-
         lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
     lines.append(f"  output in {summary['out_dir']}")
     return "\n".join(lines)
 
 
-__all__ = ["CoupledRun", "build_simulation", "coupling_config", "format_coupled_summary", "run_coupled_scene"]
+def format_sheetflow_headline(summary: dict) -> list[str]:
+    """The sheet-flow lines of a coupled run's headline (none without a recorder): the phase-folded
+    transport peak q [m^2/s] and its phase t/T, the net rate over the whole periods after spin-up (or why
+    there is none yet), the column's top velocity at the end [m/s] and the report's path."""
+    tr = summary.get("transport")
+    if not tr:
+        return []
+    sf = summary.get("sheetflow") or {}
+    T = sf.get("period_s")
+    lines = []
+    if tr.get("peak_q") is not None:
+        note = " (spin-up only: no whole period after spin-up yet)" if tr.get("spin_up_only") else ""
+        lines.append(f"sheet flow: q peak {tr['peak_q']:.4g} m^2/s at t/T = {tr['peak_phase']:.2f}, trough "
+                     f"{tr['trough_q']:.4g} m^2/s at t/T = {tr['trough_phase']:.2f}{note}")
+    spin = tr.get("spin_up_periods", 0)
+    if tr.get("net_rate") is not None:
+        lines.append(f"net transport rate {tr['net_rate']:.4g} m^2/s over {tr['periods_averaged']} whole "
+                     f"period(s) after {spin} spin-up period(s)"
+                     + (f" (T = {T:g} s)" if T else ""))
+    else:
+        t_need = (spin + 1) * T if T else None
+        lines.append("net transport rate: none yet, the run ends before a whole period after spin-up"
+                     + (f" (needs t >= {t_need:.4g} s)" if t_need else ""))
+    hist = summary.get("sheetflow_history") or {}
+    if hist.get("u_top"):
+        u = hist["u_top"][-1]
+        lines.append(f"column top velocity {u:.4g} m/s at t = {hist['t'][-1]:.4g} s")
+    if summary.get("report"):
+        lines.append(f"report: {Path(summary['out_dir']) / summary['report']}")
+    return lines
+
+
+__all__ = ["CoupledRun", "build_simulation", "coupling_config", "format_coupled_summary",
+           "format_sheetflow_headline", "make_simulation", "run_coupled_scene"]

@@ -7,11 +7,7 @@ finally measure the bed or the collision and write ``summary.json``.
 
 from __future__ import annotations
 
-import importlib
-import math
 import time
-import warnings
-from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
 
@@ -21,129 +17,19 @@ from fesed import __version__, parallel
 from fesed.scene.active_terms import active_terms
 from fesed.runs.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
                               start_checkpointing)
+from fesed.runs.dem_build import apply_buoyancy, build_dem, initial_particles, make_dem  # noqa: F401
+from fesed.runs.dem_measures import CollisionProbe, measure_slab
 from fesed.runs.outside import STOPPED, GrainsOutside, OutsidePolicy, beyond, open_box
+from fesed.runs.out_dir import OutputDirError, prepare_out_dir  # noqa: F401 - (re-exported)
+from fesed.runs.plan import RunPlan, plan_run
 from fesed.runs.progress import Progress
+from fesed.runs.thermo import start_thermo
+from fesed.runs.timers import timed
 from fesed.runs.control import execute
 from fesed.scene.tables import Scene
-from fesed.scene.checks import contact_time, derive, effective_gravity, resolve_threads
+from fesed.scene.checks import derive
 from fesed.output.summary import platform_info, threads_info, write_summary
 from fesed.output.vtk import ParticleSeries
-
-
-class OutputDirError(RuntimeError):
-    """The output folder cannot be used: not empty (without --overwrite), not a folder, or not writable."""
-
-
-def _engine(engine: ModuleType | None) -> ModuleType:
-    return engine if engine is not None else importlib.import_module("fesed.dem")
-
-
-def initial_particles(scene: Scene, engine: ModuleType | None = None) -> dict[str, np.ndarray | None]:
-    """Arrays x (m), radius (m), density (kg/m3), v (m/s), omega (rad/s), frozen of the scene's particles.
-
-    A sheet-flow bed (``[particles.bed]``) is built or loaded from its cache (:mod:`fesed.sheetflow.bed`;
-    ``cache = "run"`` has no output folder here, so the bed is built without a cache).
-    """
-    p = scene.particles
-    if p.bed is not None:
-        from fesed.sheetflow.bed import scene_bed
-
-        return scene_bed(scene).particles()
-    if p.lattice is not None:
-        lat = p.lattice
-        # Sites pushed across a periodic face by the jitter are wrapped by the engine, as in LAMMPS.
-        x = _engine(engine).lattice_positions(
-            counts=lat.counts, spacing=lat.spacing, origin=lat.origin, jitter=lat.jitter, seed=scene.run.seed
-        )
-        n = len(x)
-        return {
-            "x": x,
-            "radius": np.full(n, lat.diameter / 2.0),
-            "density": np.full(n, lat.density),
-            "v": None,
-            "omega": None,
-            "frozen": None,
-        }
-    return {
-        "x": np.array([s.position for s in p.list], dtype=np.float64),
-        "radius": np.array([s.diameter / 2.0 for s in p.list]),
-        "density": np.array([s.density for s in p.list]),
-        "v": np.array([s.velocity for s in p.list], dtype=np.float64),
-        "omega": np.array([s.omega for s in p.list], dtype=np.float64),
-        "frozen": np.array([s.frozen for s in p.list], dtype=bool),
-    }
-
-
-def apply_buoyancy(dem, scene: Scene) -> None:
-    """Buoyancy -rho_f V g (N) as an external force, for scenes whose particles differ in density.
-
-    With one density the engine's gravity is simply reduced by (1 - rho_f/rho_s) instead (see build_dem).
-    The engine adds ``f_ext`` every step and keeps its particle order, so setting it once is enough.
-    """
-    volume = 4.0 / 3.0 * math.pi * np.asarray(dem.radius) ** 3
-    dem.f_ext[:] = -scene.body.buoyancy_density * volume[:, None] * np.asarray(scene.body.gravity)
-
-
-def _needs_buoyancy_force(scene: Scene) -> bool:
-    """Whether buoyancy must be an external force: a fluid density and particles of several densities."""
-    p = scene.particles
-    return scene.body.buoyancy_density > 0 and p.lattice is None and len({s.density for s in p.list}) > 1
-
-
-def build_dem(scene: Scene, engine: ModuleType | None = None, particles: dict | None = None, comm=None,
-              cuts=None):
-    """A ``fesed.dem.DEM`` holding the scene's initial particles (or ``particles``, arrays as
-    :func:`initial_particles` returns them), walls, contact law and body forces; with ``comm`` (an mpi4py
-    communicator of several ranks) the ``fesed.dem.decomposition.DistributedDEM`` of this rank's slab
-    (every rank passes the same global particles), its inner slab cuts fixed at ``cuts`` [m] if given
-    (no rebalancing: the coupled channel's mesh slabs)."""
-    eng = _engine(engine)
-    make = eng.DEM
-    if comm is not None:
-        from functools import partial
-
-        fixed = {} if cuts is None else {"cuts": np.asarray(cuts, dtype=float)}
-        make = partial(importlib.import_module("fesed.dem.decomposition").DistributedDEM, comm=comm, **fixed)
-    parts = initial_particles(scene, eng) if particles is None else particles
-    c, dom, density = scene.contact, scene.domain, parts["density"]
-    contact = eng.ContactParams(
-        kn=c.kn,
-        restitution=c.restitution,
-        friction=c.friction,
-        kt=c.kt,
-        tangential_damping_ratio=c.tangential_damping_ratio,
-        wall_friction=c.wall_friction,
-    )
-    walls = [eng.PlaneWall(point=w.point, normal=w.normal) for w in scene.walls]  # PlaneWall normalises
-    if _needs_buoyancy_force(scene):
-        gravity = scene.body.gravity
-    else:
-        gravity = tuple(effective_gravity(scene, float(density[0])))
-    with warnings.catch_warnings():
-        # the scene layer has already reported dt > t_c/50 (derive().warnings); don't say it twice
-        warnings.filterwarnings("ignore", message="DEM time step")
-        dem = make(
-            parts["x"],
-            parts["radius"],
-            density,
-            dom.lo,
-            dom.hi,
-            periodic=dom.periodic,
-            contact=contact,
-            dt=scene.dem.dt,
-            skin=scene.dem.skin,
-            walls=walls,
-            gravity=gravity,
-            v=parts["v"],
-            omega=parts["omega"],
-            frozen=parts["frozen"],
-            threads=resolve_threads(scene.dem.threads),
-            predict_velocity=scene.dem.predict_velocity,
-            reproducible=scene.dem.reproducible,
-        )
-    if _needs_buoyancy_force(scene):
-        apply_buoyancy(dem, scene)
-    return dem
 
 
 def find_blow_up(dem, max_speed: float) -> dict | None:
@@ -190,94 +76,6 @@ def blow_up_report(bad: dict, step_name: str, step: int, time_s: float, series) 
     return bad
 
 
-class CollisionProbe:
-    """Restitution |v_n after| / |v_n before| and duration of the first contact of the only two particles.
-
-    Contact start and end times are interpolated linearly between steps where the gap (centre distance
-    minus the sum of radii, m) changes sign; v_n (m/s) is the relative velocity along the line of centres.
-    """
-
-    def __init__(self, dem):
-        self.t_start = self.t_end = self.v_after = None
-        self._prev = (dem.time, *self._gap_and_vn(dem))
-        self.v_before = self._prev[2]
-        m = parallel.gather_particles(dem, {"mass": dem.mass}, root_only=False)["mass"]
-        self.m_eff = float(m[0] * m[1] / (m[0] + m[1]))
-
-    @staticmethod
-    def _gap_and_vn(dem) -> tuple[float, float]:
-        a = parallel.gather_particles(dem, {"x": dem.x, "v": dem.v, "radius": dem.radius}, root_only=False)
-        i, j = np.argsort(a["ids"])[:2]
-        x, v, r = a["x"], a["v"], a["radius"]
-        dx = x[j] - x[i]
-        dist = float(np.linalg.norm(dx))
-        return dist - float(r[i] + r[j]), float(np.dot(v[j] - v[i], dx / dist))
-
-    @property
-    def done(self) -> bool:
-        return self.t_end is not None
-
-    def after_step(self, dem) -> None:
-        t0, gap0, _ = self._prev
-        t = dem.time
-        gap, vn = self._gap_and_vn(dem)
-        if self.t_start is None and gap < 0 <= gap0:
-            self.t_start = t0 + (t - t0) * gap0 / (gap0 - gap)
-        elif self.t_start is not None and self.t_end is None and gap >= 0 > gap0:
-            self.t_end, self.v_after = t0 + (t - t0) * -gap0 / (gap - gap0), vn
-        self._prev = (t, gap, vn)
-
-    def result(self, scene: Scene) -> dict:
-        e_in = scene.contact.restitution
-        t_c = contact_time(scene.contact.kn, self.m_eff, e_in)
-        out = {
-            "restitution_input": e_in,
-            "contact_time_analytic_s": t_c,
-            "approach_speed": abs(self.v_before),
-            "restitution": None,
-            "contact_time_s": None,
-        }
-        if self.done:
-            e = abs(self.v_after) / abs(self.v_before)
-            tc = self.t_end - self.t_start
-            out.update(
-                restitution=e,
-                contact_time_s=tc,
-                restitution_rel_error=e / e_in - 1.0,
-                contact_time_rel_error=tc / t_c - 1.0,
-                separation_speed=abs(self.v_after),
-            )
-        return out
-
-
-def measure_slab(dem, scene: Scene, engine: ModuleType | None = None) -> dict:
-    """Solid fraction and mean pair contacts per grain of the grains with ylo < y < yhi (bed.in's slab)."""
-    ylo, yhi = scene.measure.slab
-    a = parallel.gather_particles(dem, {"x": dem.x, "radius": dem.radius, "counts": dem.contact_counts()},
-                                  root_only=False)  # all particles on every rank (collective)
-    x, radius, counts = a["x"], a["radius"], a["counts"]
-    area = (scene.domain.hi[0] - scene.domain.lo[0]) * (scene.domain.hi[2] - scene.domain.lo[2])
-    inside = (x[:, 1] > ylo) & (x[:, 1] < yhi)
-    return {
-        "ylo": ylo,
-        "yhi": yhi,
-        "n_particles": int(inside.sum()),
-        "solid_fraction": float(_engine(engine).slab_solid_fraction(x, radius, ylo, yhi, area)),
-        "mean_contacts": float(counts[inside].mean()) if inside.any() else float("nan"),
-    }
-
-
-def prepare_out_dir(out_dir: Path, scene: Scene) -> None:
-    """Create ``out_dir`` and write the resolved ``scene.toml`` into it (which also proves it is writable)."""
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "scene.toml").write_text(
-            f"# resolved scene written by fesed {__version__}\n" + scene.to_toml()
-        )
-    except OSError as e:
-        raise OutputDirError(f"output folder {out_dir} is not writable: {e.strerror or e}") from None
-
-
 def write_snapshot(series: ParticleSeries, dem, time_s: float | None = None,
                    extra: dict | None = None) -> None:
     """One particle snapshot of ``dem`` at ``time_s`` (default: the DEM's time), with ``extra`` point data.
@@ -319,16 +117,6 @@ def _write_gathered_snapshot(series: ParticleSeries, dem, time_s: float, extra: 
         series.record(time_s)
 
 
-@contextmanager
-def _timed(timers: dict, phase: str):
-    """Add the wall seconds of the ``with`` block to ``timers[phase]``."""
-    t0 = time.perf_counter()
-    try:
-        yield
-    finally:
-        timers[phase] = timers.get(phase, 0.0) + time.perf_counter() - t0
-
-
 def run_dem_scene(
     scene: Scene,
     out_dir: str | Path,
@@ -338,6 +126,9 @@ def run_dem_scene(
     checkpoint_every: float | None = None,
     restart: Restart | None = None,
     checkpoint_keep: int | None = None,
+    thermo_every: int | None = None,
+    thermo_echo: bool = False,
+    plan: RunPlan | None = None,
 ) -> dict:
     """Run ``scene`` with snapshots and a summary in ``out_dir`` (created); returns the summary dict.
 
@@ -349,10 +140,12 @@ def run_dem_scene(
     ``engine`` replaces the ``fesed.dem`` module (tests use a stand-in). ``checkpoint_every`` [s]: write a
     checkpoint (fesed.runs.checkpoint) every that much simulated time, at the end and when interrupted;
     ``checkpoint_keep``: how many of the newest to keep (None: 2); ``restart``: continue from that
-    checkpoint of this run.
+    checkpoint of this run. ``thermo_every``: a row of ``thermo.csv`` every that many steps
+    (fesed.runs.thermo; None: every 10 % of the run, 0: none); ``thermo_echo``: print the rows to stdout.
     """
     run = DemRun(scene, Path(out_dir), progress=progress, engine=engine, checkpoint_every=checkpoint_every,
-                 restart=restart, checkpoint_keep=checkpoint_keep)
+                 restart=restart, checkpoint_keep=checkpoint_keep, thermo_every=thermo_every,
+                 thermo_echo=thermo_echo, plan=plan)
     return execute(run)
 
 
@@ -372,9 +165,13 @@ class DemRun:
         checkpoint_every: float | None = None,
         restart: Restart | None = None,
         checkpoint_keep: int | None = None,
+        thermo_every: int | None = None,
+        thermo_echo: bool = False,
+        plan: RunPlan | None = None,
     ):
         self._wall0 = time.perf_counter()
         self.scene, self.out_dir, self.engine = scene, out_dir, engine
+        self.plan = plan_run(scene) if plan is None else plan  # (the parts the modules below receive)
         self.derived = derive(scene)
         self.timers = dict.fromkeys(["setup", "stepping", "output", "checks", "measure"], 0.0)
         self.step, self.status, self.blow_up, self.error = 0, "ok", None, None
@@ -382,9 +179,9 @@ class DemRun:
         self._output_pending = self._redo_output = False  # (an output step's snapshot not yet written)
         # several MPI ranks (mpirun): a slab-decomposed DEM, files from rank 0 (fesed.parallel)
         self.comm = parallel.world() if engine is None else None
-        with _timed(self.timers, "setup"):
+        with timed(self.timers, "setup"):
             parallel.on_root(self.comm, prepare_out_dir, out_dir, scene)
-            self.dem = build_dem(scene, engine, comm=self.comm)
+            self.dem = make_dem(self.plan.dem, engine, comm=self.comm)
         # the open faces of the box and what happens to grains beyond them (fesed.runs.outside)
         self.box = open_box(scene.domain, scene.walls)
         self.open = bool(np.isfinite(np.concatenate(self.box)).any())
@@ -397,6 +194,8 @@ class DemRun:
         )
         start_checkpointing(self, Checkpointer(out_dir, checkpoint_every, scene.dem.dt, "dem", scene, restart,
                                                keep=checkpoint_keep) if checkpoint_every else None, restart)
+        self.thermo = start_thermo(out_dir, thermo_every, self.derived.nsteps, comm=self.comm,
+                                   echo=thermo_echo, bar=self.bar, start_step=self.step)
 
     # ---- checkpoints -----------------------------------------------------------------------------------
     def checkpoint_state(self) -> dict:
@@ -427,7 +226,7 @@ class DemRun:
         self._redo_output = bool(state.get("output_pending", False))
 
     def _checkpoint(self) -> None:
-        with _timed(self.timers, "checkpoint"):
+        with timed(self.timers, "checkpoint"):
             self.ckpt.write(self.checkpoint_state(), self.step, self.dem.time, self._wall())
 
     def _wall(self) -> float:
@@ -439,6 +238,8 @@ class DemRun:
         dem, derived, probe = self.dem, self.derived, self.probe
         if not self.resumed or self._redo_output:
             self._output()
+        if self.thermo is not None:
+            self.thermo.record(self.step, dem.time, dem)
         tick = max(1, derived.nsteps // 100)  # progress and blow-up checks every 1 % of the run
         while self.step < derived.nsteps:
             self._consistent = False
@@ -450,12 +251,14 @@ class DemRun:
                 target = min(target, (self.step // tick + 1) * tick)
             if self.ckpt is not None:  # DEM.run's chunks join bit for bit, so extra boundaries change nothing
                 target = min(target, self.ckpt.next_step(self.step))
-            with _timed(self.timers, "stepping"):
+            if self.thermo is not None:  # (the same: a row's chunk end changes nothing)
+                target = min(target, self.thermo.next_step(self.step))
+            with timed(self.timers, "stepping"):
                 dem.run(target - self.step)
             self.step = target
             if probe is not None and not probe.done:
                 probe.after_step(dem)
-            with _timed(self.timers, "checks"):
+            with timed(self.timers, "checks"):
                 bad = find_blow_up(dem, self.scene.dem.max_speed)
             if bad is not None:
                 self._record_blow_up(bad)
@@ -468,6 +271,9 @@ class DemRun:
                     return
             if target == next_output:
                 self._output()
+            if self.thermo is not None and self.thermo.due(target, derived.nsteps):
+                with timed(self.timers, "thermo"):
+                    self.thermo.record(target, dem.time, dem)
             self._consistent = True
             if self.ckpt is not None and self.ckpt.due(self.step):
                 self._checkpoint()
@@ -494,7 +300,7 @@ class DemRun:
 
     def _snapshot(self) -> None:
         if self.series is not None:
-            with _timed(self.timers, "output"):
+            with timed(self.timers, "output"):
                 write_snapshot(self.series, self.dem)  # (distributed: gathers, checking ownership)
         elif self.comm is not None:
             self.dem.check_ownership()  # every output: each particle owned by exactly one rank
@@ -508,7 +314,7 @@ class DemRun:
     def measurements(self) -> dict:
         """Final measurements: the bed slab (complete runs only) and the collision probe."""
         out = {}
-        with _timed(self.timers, "measure"):
+        with timed(self.timers, "measure"):
             if self.status == "ok" and self.scene.measure.slab is not None:
                 out["slab"] = measure_slab(self.dem, self.scene, self.engine)
             if self.probe is not None:
@@ -560,6 +366,7 @@ class DemRun:
             "threads": threads_info(scene, dem=dem.threads),
             "scene": scene.to_dict(),
         }
+        summary["thermo"] = self.thermo.summary() if self.thermo is not None else None
         if self.ckpt is not None:
             summary["checkpoints"] = self.ckpt.summary()
         if self.blow_up:
@@ -580,3 +387,8 @@ def mpi_summary(dem) -> dict:
                                "timers_s": dict(dem.timers)})
     return {"ranks": comm.Get_size(), "decomposition": "slabs along x", "cuts_m": dem.cuts.tolist(),
             "migrated": sum(r["migrated"] for r in per_rank), "per_rank": per_rank}
+
+
+__all__ = ["CollisionProbe", "DemRun", "OutputDirError", "apply_buoyancy", "blow_up_report", "build_dem",
+           "find_blow_up", "initial_particles", "make_dem", "measure_slab", "mpi_summary", "prepare_out_dir",
+           "run_dem_scene", "write_snapshot"]

@@ -18,9 +18,11 @@ import os
 import socket
 from pathlib import Path
 
-from fesed.runs.dem_only import OutputDirError
-
 LOCK_NAME = ".fesed.lock"
+
+
+class OutputDirError(RuntimeError):
+    """The output folder cannot be used: not empty (without --overwrite), not a folder, or not writable."""
 
 
 class FolderBusyError(OutputDirError):

@@ -56,6 +56,7 @@ class Progress:
         self._last_draw = -float("inf")
         self._next_decile = 1  # in a log, the next 10 % mark to print
         self._drawn = False
+        self._shown = ""  # the bar now on the terminal line (tty), "" when cleared
 
     def _line(self, t: float, wall: float) -> str:
         frac = min(max(t / self.t_end, 0.0), 1.0)
@@ -77,7 +78,8 @@ class Progress:
             return
         if self.tty:
             if now - self._last_draw >= self.min_interval:
-                self.stream.write("\r" + self._line(t, wall) + "\033[K")
+                self._shown = self._line(t, wall)
+                self.stream.write("\r" + self._shown + "\033[K")
                 self.stream.flush()
                 self._last_draw, self._drawn = now, True
         elif t >= self._next_decile * self.t_end / 10.0 * (1 - 1e-12):
@@ -85,6 +87,18 @@ class Progress:
             self.stream.write(self._line(t, wall) + "\n")
             self.stream.flush()
             self._drawn = True
+
+    def clear(self) -> None:
+        """Take the bar off its terminal line, so that another line (a thermo row) can be printed there."""
+        if self.enabled and self.tty and self._shown:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+
+    def redraw(self) -> None:
+        """Draw the bar again below what :meth:`clear` made room for."""
+        if self.enabled and self.tty and self._shown:
+            self.stream.write(self._shown)
+            self.stream.flush()
 
     def close(self, t: float | None = None) -> None:
         """Draw the final state (if anything was shown) and end the line."""

@@ -44,7 +44,7 @@ OVERLAP_LIMIT = 0.10
 SOLVER_ERRORS = ("ColumnSolverError", "FluidSolveError", "AveragingSolveError", "SubSolveError")
 
 
-def _num(v) -> float | None:
+def finite_or_none(v) -> float | None:
     """A finite float, or None (NaN / Inf / None)."""
     if v is None:
         return None
@@ -53,7 +53,7 @@ def _num(v) -> float | None:
 
 
 def _vec(a) -> list:
-    return [_num(c) for c in np.asarray(a, dtype=float).ravel()]
+    return [finite_or_none(c) for c in np.asarray(a, dtype=float).ravel()]
 
 
 @dataclass
@@ -82,7 +82,7 @@ class Failure:
         if self.step is None:
             self.step = None if step is None else int(step)
         if self.time is None:
-            self.time = _num(time)
+            self.time = finite_or_none(time)
         return self
 
     @property
@@ -101,9 +101,9 @@ class Failure:
 
     def to_dict(self) -> dict:
         """JSON-ready (no NaN as a number)."""
-        return {"check": self.check, "quantity": self.quantity, "value": _num(self.value),
-                "limit": _num(self.limit), "location": _clean(self.location), "n_bad": int(self.n_bad),
-                "step": self.step, "time": _num(self.time), "fatal": bool(self.fatal),
+        return {"check": self.check, "quantity": self.quantity, "value": finite_or_none(self.value),
+                "limit": finite_or_none(self.limit), "location": _clean(self.location), "n_bad": int(self.n_bad),
+                "step": self.step, "time": finite_or_none(self.time), "fatal": bool(self.fatal),
                 "detail": self.detail, "message": self.message}
 
     def blow_up_dict(self) -> dict:
@@ -128,7 +128,7 @@ def _clean(obj):
     if isinstance(obj, (list, tuple, np.ndarray)):
         return [_clean(v) for v in obj]
     if isinstance(obj, (float, np.floating)):
-        return _num(obj)
+        return finite_or_none(obj)
     if isinstance(obj, np.integer):
         return int(obj)
     return obj
@@ -192,9 +192,9 @@ def particle_speed(ids, x, v, bound: float) -> Failure | None:
                    detail=f"speed {speed[k]:.4g} m/s > dem.max_speed {bound:.4g} m/s")
 
 
-def pair_overlap(dem, limit: float = OVERLAP_LIMIT) -> Failure | None:
-    """The pair with the largest overlap / d_min above ``limit`` (d_min: the smaller diameter of the pair;
-    pairs of two frozen grains are not checked). Needs ``dem.contacts()``; None for engines without it."""
+def _pair_ratios(dem):
+    """(contacts, row of i, row of j, rows held, overlap / d_min per touching pair) of ``dem``, pairs of two
+    frozen grains at 0; None without ``dem.contacts()``, grains or touching pairs."""
     contacts = getattr(dem, "contacts", None)
     if contacts is None or dem.n == 0:
         return None
@@ -212,6 +212,26 @@ def pair_overlap(dem, limit: float = OVERLAP_LIMIT) -> Failure | None:
     frozen = np.asarray(dem._frozen[:m] if m > dem.n else getattr(dem, "frozen", np.zeros(dem.n, bool)))
     ratio = np.asarray(c.overlap) / (2.0 * np.minimum(r[ri], r[rj]))
     ratio = np.where(frozen[ri] & frozen[rj], 0.0, ratio)
+    return c, ri, rj, m, ratio
+
+
+def max_overlap_ratio(dem) -> float:
+    """The largest pair overlap / d_min [-] of this rank's touching pairs (0 with none; pairs of two frozen
+    grains left out), as :func:`pair_overlap` measures it; NaN for engines without ``dem.contacts()``."""
+    if getattr(dem, "contacts", None) is None:
+        return math.nan
+    found = _pair_ratios(dem)
+    return 0.0 if found is None else float(np.max(found[4]))
+
+
+def pair_overlap(dem, limit: float = OVERLAP_LIMIT) -> Failure | None:
+    """The pair with the largest overlap / d_min above ``limit`` (d_min: the smaller diameter of the pair;
+    pairs of two frozen grains are not checked). Needs ``dem.contacts()``; None for engines without it."""
+    found = _pair_ratios(dem)
+    if found is None:
+        return None
+    c, ri, rj, m, ratio = found
+    r = np.asarray(dem._radius[:m] if m > dem.n else dem.radius)
     over = ratio > limit
     if not over.any():
         return None
@@ -286,8 +306,8 @@ def energy_gain(dem, e_ref: float, scale: float, limit: float = 0.10) -> Failure
     gain = (e - e_ref) / scale if scale > 0 else 0.0
     if math.isfinite(gain) and gain <= limit:
         return None
-    return Failure("energy", "energy gain / reference", _num(gain), float(limit),
-                   {"field": "mechanical energy", "energy_J": _num(e), "reference_J": float(e_ref)},
+    return Failure("energy", "energy gain / reference", finite_or_none(gain), float(limit),
+                   {"field": "mechanical energy", "energy_J": finite_or_none(e), "reference_J": float(e_ref)},
                    n_bad=int(dem.n),
                    detail=f"mechanical energy {e:.4g} J exceeds its reference {e_ref:.4g} J by {gain:.3g} x "
                    f"{scale:.3g} J (limit {limit:g})")
@@ -326,8 +346,8 @@ def _fluid_location(func, k: int, gdim: int) -> dict:
     p = _dof_points(func)[k]
     name = func.name
     if gdim == 1:  # the 1DV column: its only coordinate is the height
-        return {"field": name, "dof": int(k), "height": _num(p[0])}
-    return {"field": name, "dof": int(k), "point": _vec(p[:3]), "height": _num(p[1])}
+        return {"field": name, "dof": int(k), "height": finite_or_none(p[0])}
+    return {"field": name, "dof": int(k), "point": _vec(p[:3]), "height": finite_or_none(p[1])}
 
 
 def fluid_nonfinite(func, *, gdim: int | None = None) -> Failure | None:
@@ -353,8 +373,8 @@ def fluid_speed(func, bound: float) -> Failure | None:
     k = int(np.argmax(speed))
     gdim = V.mesh.geometry.dim
     pts = V.tabulate_dof_coordinates()
-    loc = ({"field": func.name, "dof": k, "height": _num(pts[k, 0])} if gdim == 1 else
-           {"field": func.name, "dof": k, "point": _vec(pts[k, :3]), "height": _num(pts[k, 1])})
+    loc = ({"field": func.name, "dof": k, "height": finite_or_none(pts[k, 0])} if gdim == 1 else
+           {"field": func.name, "dof": k, "point": _vec(pts[k, :3]), "height": finite_or_none(pts[k, 1])})
     return Failure("fluid", f"fluid speed |{func.name}|", float(speed[k]), float(bound), loc,
                    n_bad=int(np.count_nonzero(speed > bound)),
                    detail=f"fluid speed {speed[k]:.4g} m/s > {bound:.4g} m/s")
@@ -543,4 +563,4 @@ __all__ = ["OVERLAP_LIMIT", "Failure", "GuardedResult", "StabilityMonitor", "dem
            "energy_bound_speed",
            "energy_gain", "fluid_oscillation", "mechanical_energy",
            "eps_s_cap", "fluid_nonfinite", "fluid_speed", "fluid_velocity", "guarded_run", "is_solver_error",
-           "pair_overlap", "particle_nonfinite", "particle_speed", "solver_failure", "wall_overlap"]
+           "finite_or_none", "max_overlap_ratio", "pair_overlap", "particle_nonfinite", "particle_speed", "solver_failure", "wall_overlap"]

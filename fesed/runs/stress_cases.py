@@ -31,14 +31,14 @@ import warnings
 
 import numpy as np
 
-from fesed.runs.stability import StabilityMonitor, _num, energy_bound_speed, guarded_run, mechanical_energy
+from fesed.runs.stability import StabilityMonitor, energy_bound_speed, finite_or_none, guarded_run, mechanical_energy
 
 D, RHO_S, RHO_F, MU, G = 0.27e-3, 2650.0, 1000.0, 1.0e-3, 9.81
 
 
 def _row(case: str, params: dict, res, metrics: dict, wall: float) -> dict:
     status = {"ok": "stable", "caught": "caught", "error": "error"}[res.status]
-    clean = {k: (_num(v) if isinstance(v, (float, np.floating)) else v) for k, v in metrics.items()}
+    clean = {k: (finite_or_none(v) if isinstance(v, (float, np.floating)) else v) for k, v in metrics.items()}
     return {"case": case, "params": params, "status": status,
             "failure": None if res.failure is None else res.failure.to_dict(), "error": res.error,
             "events": [e.to_dict() for e in res.events], "steps": res.steps, "metrics": clean,

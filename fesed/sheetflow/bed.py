@@ -472,11 +472,17 @@ def cache_folder(cache: str, run_dir: str | Path | None) -> Path | None:
     return Path(cache)
 
 
+def bed_of(part, run_dir: str | Path | None = None) -> Bed:
+    """The settled bed of a run's bed part (fesed.runs.plan.BedPart: ``spec`` and ``cache``), through its
+    cache (:func:`cache_folder`; "run": ``run_dir``)."""
+    return build_bed(part.spec, cache_folder(part.cache, run_dir))
+
+
 def scene_bed(scene, run_dir: str | Path | None = None) -> Bed:
     """The settled bed of a scene with ``[particles.bed]``, through its cache (:func:`cache_folder`)."""
     return build_bed(spec_from_scene(scene), cache_folder(scene.particles.bed.cache, run_dir))
 
 
-__all__ = ["BED_FORMAT", "Bed", "BedError", "BedSpec", "HexGrid", "bed_surface", "build_bed", "cache_folder",
+__all__ = ["BED_FORMAT", "Bed", "BedError", "BedSpec", "HexGrid", "bed_of", "bed_surface", "build_bed", "cache_folder",
            "fluid_density", "frozen_positions", "frozen_top", "hex_grid", "pour_height", "pour_positions",
            "scene_bed", "settle", "solid_fraction_profile", "spec_from_scene", "total_count"]

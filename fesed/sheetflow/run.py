@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from fesed import parallel
-from fesed.sheetflow.bed import Bed, scene_bed
+from fesed.sheetflow.bed import Bed, bed_of
 
 
 def is_sheetflow(scene) -> bool:
@@ -79,12 +79,18 @@ def _grain_checks(x, v, r, frozen, ids, bed: Bed, x0_frozen: np.ndarray) -> dict
 
 
 class SheetFlowRun:
-    """The bed and the recorder of one sheet-flow run (module docstring)."""
+    """The bed and the recorder of one sheet-flow run (module docstring), from the run's sheet-flow part
+    (fesed.runs.plan.SheetFlowPart: the bed's spec and cache, ``[sheetflow]``, the wave forcing); a scene
+    is taken too, for drivers (its part is made here)."""
 
-    def __init__(self, scene, out_dir: str | Path, comm=None):
-        self.scene, self.out_dir = scene, Path(out_dir)
+    def __init__(self, part, out_dir: str | Path, comm=None):
+        if not hasattr(part, "bed") or not hasattr(part, "forcing"):  # a scene
+            from fesed.runs.plan import plan_run
+
+            part = plan_run(part).sheetflow
+        self.part, self.out_dir = part, Path(out_dir)
         self.comm = comm  # MPI: rank 0 builds (or loads) the bed and sends it to the others
-        self.bed = parallel.on_root(comm, scene_bed, scene, self.out_dir)
+        self.bed = parallel.on_root(comm, bed_of, part.bed, self.out_dir)
         self.recorder = None
         self.warnings: list[str] = []
         self.history = {"t": [], "top_vx": [], "u_top": [], "u_eq12": []}
@@ -98,7 +104,7 @@ class SheetFlowRun:
         ``restoring``: the run goes on from a checkpoint (:meth:`set_state` follows)."""
         self.sim = sim
         d = 2.0 * float(self.bed.radius.max())
-        sf = self.scene.sheetflow
+        sf = self.part.table
         if sf is None:
             return
         try:
@@ -107,7 +113,7 @@ class SheetFlowRun:
             self.warnings.append(f"sheet-flow outputs not written: cannot import fesed.sheetflow.output "
                                  f"({e})")
             return
-        f = self.scene.fluid.forcing
+        f = self.part.forcing
         self.recorder = SheetFlowRecorder(sim, self.out_dir, period=f.period, y_bed=self.bed.y_bed,
                                           diameter=d, phases=sf.phases, spin_up_periods=sf.spin_up_periods,
                                           sample_every=sf.sample_every, restoring=restoring)
@@ -133,7 +139,7 @@ class SheetFlowRun:
         solver = getattr(sim.fluid, "solver", None)
         u_top = float(solver.u_top()) if hasattr(solver, "u_top") else math.nan
         self.history["u_top"].append(u_top)
-        f = self.scene.fluid.forcing
+        f = self.part.forcing
         wave = f.kind == "wave"
         self.history["u_eq12"].append(free_stream(sim.t, f.u1, f.u2, f.period) if wave else math.nan)
 

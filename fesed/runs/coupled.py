@@ -56,6 +56,8 @@ from fesed.scene.active_terms import active_terms
 from fesed.runs.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
                               start_checkpointing)
 from fesed.runs.outside import STOPPED, GrainsOutside
+from fesed.runs.coupled_results import BED_PLOT, SETTLING_PLOT, buoyant_weight, coupled_measurements, plot_results  # noqa: F401
+from fesed.runs.coupled_text import format_coupled_summary, format_sheetflow_headline  # noqa: F401
 from fesed.runs.coupled_build import (build_simulation, coupling_config, fluid_force_point_data,  # noqa: F401
                                      make_simulation)
 from fesed.runs.dem_only import blow_up_report, find_blow_up, mpi_summary, prepare_out_dir, write_snapshot
@@ -70,7 +72,6 @@ from fesed.sheetflow.run import SheetFlowRun
 from fesed.output.summary import platform_info, threads_info, write_summary
 from fesed.output.vtk import ParticleSeries
 
-SETTLING_PLOT, BED_PLOT = "settling.png", "bed.png"
 
 
 def _fluid_velocity(fluid):
@@ -90,7 +91,7 @@ def _fluid_nonfinite(fluid):
 
 def run_coupled_scene(scene: Scene, out_dir: str | Path, progress: bool = True, *,
                       checkpoint_every: float | None = None, restart: Restart | None = None,
-                      checkpoint_keep: int | None = None, thermo_every: int | None = None,
+                      checkpoint_keep: int | None = None, thermo_every: int | str | None = None,
                       thermo_echo: bool = False, plan: RunPlan | None = None,
                       derived: Derived | None = None) -> dict:
     """Run a coupled scene with snapshots and a summary in ``out_dir`` (created); returns the summary.
@@ -114,7 +115,7 @@ class CoupledRun:
 
     def __init__(self, scene: Scene, out_dir: Path, *, progress: bool = True,
                  checkpoint_every: float | None = None, restart: Restart | None = None,
-                 checkpoint_keep: int | None = None, thermo_every: int | None = None,
+                 checkpoint_keep: int | None = None, thermo_every: int | str | None = None,
                  thermo_echo: bool = False, plan: RunPlan | None = None, derived: Derived | None = None):
         self._wall0 = time.perf_counter()
         self.scene, self.out_dir = scene, out_dir
@@ -363,55 +364,6 @@ class CoupledRun:
         self.blow_up["restart"] = instability_advice(self.out_dir, self.scene, fluid_failed, self.ckpt)
         self.blow_up["message"] += f"; {self.blow_up['restart']}"
 
-    # ---- results ---------------------------------------------------------------------------------------
-    def measurements(self) -> dict:
-        from fesed.closures import settling_velocity
-
-        sim, scene, out = self.sim, self.scene, {}
-        dem, comm = sim.dem, self.comm
-        rho_f, mu_f = sim.fluid.rho, sim.fluid.mu
-        g = float(np.linalg.norm(scene.body.gravity))
-        d = 2.0 * np.asarray(dem.radius)
-        rho_s = np.asarray(sim.rho_s)
-        n = parallel.n_global(dem)
-        if n == 1 and comm is not None:  # the one grain, on every rank (collective)
-            one = parallel.gather_particles(dem, {"d": d, "rho_s": rho_s, "v": dem.v, "x": dem.x},
-                                            root_only=False)
-            d, rho_s, v, x = one["d"], one["rho_s"], one["v"], one["x"]
-        else:
-            v, x = np.asarray(dem.v), np.asarray(dem.x)
-        if n == 1 and scene.coupling.drag != "none" and g > 0 and rho_s[0] > rho_f:
-            w_law = settling_velocity(scene.coupling.drag, float(d[0]), float(rho_s[0]), rho_f=rho_f,
-                                      mu_f=mu_f, g=g)
-            w = -float(v[0, 1])
-            out["settling"] = {
-                "diameter_m": float(d[0]),
-                "terminal_velocity_m_s": w,
-                "drag_law": scene.coupling.drag,
-                "drag_law_terminal_velocity_m_s": w_law,
-                "rel_error": w / w_law - 1.0,
-                "height_m": float(x[0, 1]),
-            }
-        elif n > 1 and self.samples["t"] and not self.sheetflow:  # a fluidized bed's, not a sheet flow's
-            weight = self._buoyant_weight()
-            dp = float(np.mean(self.samples["dp"]))
-            speed = np.linalg.norm(v, axis=1)
-            vy_sum, vmax = parallel.reduce(comm, float(np.sum(v[:, 1]))), float(np.max(speed, initial=0.0))
-            out["bed"] = {
-                "samples": len(self.samples["t"]),
-                "from_t_s": self.samples["t"][0],
-                "mean_eps_f_core": float(np.nanmean(self.samples["eps_core"])),
-                "pressure_drop_Pa": dp,
-                "buoyant_weight_per_area_Pa": weight,
-                "pressure_drop_over_weight": dp / weight if weight else math.nan,
-                "mean_bed_top_m": float(np.mean(self.samples["bed_top"])),
-                "mean_vy_m_s": (float(np.mean(v[:, 1])) if comm is None else vy_sum / n),
-                "max_speed_m_s": (float(np.max(speed)) if comm is None
-                                  else float(parallel.reduce(comm, vmax, "max"))),
-                "inflow_m_s": scene.coupling.inflow,
-            }
-        return out
-
     def finish(self) -> dict:
         sim, scene = self.sim, self.scene
         self.bar.close(sim.t)
@@ -422,13 +374,13 @@ class CoupledRun:
             self._checkpoint()  # the end (to extend the run), where Ctrl-C stopped it or grains left
         self.status = sim.outside.status(self.status)
         with timed(self.timers, "measure"):
-            measurements = self.measurements() if self.status not in ("blow-up", "solver-failure") else {}
+            measurements = coupled_measurements(self) if self.status not in ("blow-up", "solver-failure") else {}
         if self.status not in ("blow-up", "solver-failure") and scene.output.plots:
             t0 = time.perf_counter()
             bed_plot = ("settling" not in measurements and parallel.n_global(sim.dem) > 1
                         and self._dp_form is not None and not self.sheetflow)
-            weight = self._buoyant_weight() if bed_plot else None  # (collective)
-            self.plot, problems = parallel.on_root(self.comm, self._plot, measurements, weight)
+            weight = buoyant_weight(self) if bed_plot else None  # (collective)
+            self.plot, problems = parallel.on_root(self.comm, plot_results, self, measurements, weight)
             self.plot_warnings += problems
             self.timers["plot"] = time.perf_counter() - t0
         timers = dict(self.timers)
@@ -524,132 +476,6 @@ class CoupledRun:
         if problem:
             summary["warnings"].append(problem)
         parallel.on_root(self.comm, write_summary, self.out_dir / "summary.json", summary)
-
-
-    # ---- plots -----------------------------------------------------------------------------------------
-    def _plot(self, measurements: dict, weight: float) -> tuple[str | None, list[str]]:
-        """(file name, warnings): settling.png (one grain) or bed.png (several; ``weight``: the buoyant
-        weight per area [Pa], None: no bed plot); a plotting problem is a warning in the summary, never a
-        failed run. Rank 0 only under MPI (of replicated records)."""
-        from fesed.output import fluid_plots as plots
-
-        title = f"{self.scene.name}: coupled CFD-DEM, {self.sim.substeps} DEM sub-steps per fluid step"
-        h = self.history
-        try:
-            if "settling" in measurements:
-                s = measurements["settling"]
-                t_ode, w_ode = self._settling_ode(s["diameter_m"])
-                path = self.out_dir / SETTLING_PLOT
-                plots.plot_settling(h["t"], h["w"], path, w_terminal=s["drag_law_terminal_velocity_m_s"],
-                                    t_ode=t_ode, w_ode=w_ode, law=s["drag_law"], diameter=s["diameter_m"],
-                                    title=title)
-            elif weight is not None:  # several grains, a column, no sheet flow (it has its own plots)
-                path = self.out_dir / BED_PLOT
-                plots.plot_bed(self.profiles, h, path, weight=weight, title=title)
-            else:
-                return None, []
-        except Exception as e:  # noqa: BLE001 - a plot never fails a run
-            return None, [f"plot not written: {type(e).__name__}: {e}"]
-        return path.name, []
-
-    def _buoyant_weight(self) -> float:
-        """Buoyant weight of all grains per unit column area [Pa] (over all ranks' grains: collective)."""
-        sim = self.sim
-        d = 2.0 * np.asarray(sim.dem.radius)
-        g = float(np.linalg.norm(self.scene.body.gravity))
-        total = parallel.reduce(self.comm, float(np.sum((np.asarray(sim.rho_s) - sim.fluid.rho) * np.pi / 6.0
-                                                        * d**3)))
-        return float(total) * g / sim.fluid.area
-
-    def _settling_ode(self, d: float):
-        """(t, w) of m dw/dt = (rho_s - rho_f) V g - K(w) w from rest with the scene's drag law at eps_f = 1
-        (scipy LSODA, rtol 1e-10), over the run."""
-        from scipy.integrate import solve_ivp
-
-        from fesed.closures import drag_law
-
-        sim = self.sim
-        rho_f, mu = sim.fluid.rho, sim.fluid.mu
-        rho_s = float(np.asarray(sim.rho_s)[0])
-        g = float(np.linalg.norm(self.scene.body.gravity))
-        vol = np.pi / 6.0 * d**3
-        m, weight, law = rho_s * vol, (rho_s - rho_f) * vol * g, drag_law(self.scene.coupling.drag)
-        t_end = max(self.history["t"][-1], 1e-12)
-        t = np.linspace(0.0, t_end, 400)
-        sol = solve_ivp(lambda _, w: [(weight - law(d, abs(w[0]), 1.0, rho_f, mu) * w[0]) / m], (0.0, t_end),
-                        [0.0], t_eval=t, rtol=1e-10, atol=1e-14, method="LSODA")
-        return sol.t, sol.y[0]
-
-
-def format_coupled_summary(summary: dict, verbose: bool = False) -> str:
-    """A few lines for the terminal: the run, its headline results (settling velocity, bed, or the sheet
-    flow's transport), the last thermo row and the outputs; ``verbose``: the phases' shares too."""
-    from fesed.output.summary import format_checkpoints, format_thermo
-
-    c = summary["coupling"]
-    lines = [
-        f"fesed: {summary['scene_name']}: {summary['status']}, t = {summary['time_reached']:.4g} s, "
-        f"{summary['coupling_steps']} coupling steps x {c['substeps']} DEM sub-steps, wall "
-        f"{summary['wall_time_s']:.1f} s",
-    ]
-    if verbose:
-        shares = summary["timing_shares"]
-        lines.append("  phases: " + ", ".join(f"{k[:-6]} {100 * v:.0f}%" for k, v in shares.items()))
-    m = summary["measurements"]
-    if "settling" in m:
-        s = m["settling"]
-        lines.append(
-            f"  terminal velocity {1e3 * s['terminal_velocity_m_s']:.4g} mm/s, {s['drag_law']} predicts "
-            f"{1e3 * s['drag_law_terminal_velocity_m_s']:.4g} mm/s ({100 * s['rel_error']:+.2f} %)"
-        )
-    if "bed" in m:
-        b = m["bed"]
-        lines.append(
-            f"  bed: mean eps_f (core) {b['mean_eps_f_core']:.4f}; pressure drop "
-            f"{b['pressure_drop_Pa']:.4g} Pa "
-            f"vs buoyant weight per area {b['buoyant_weight_per_area_Pa']:.4g} Pa (ratio "
-            f"{b['pressure_drop_over_weight']:.4f})"
-        )
-    lines += [f"  {line}" for line in format_sheetflow_headline(summary)]
-    thermo = format_thermo(summary.get("thermo"))
-    if thermo:
-        lines.append(f"  {thermo}")
-    if summary.get("checkpoints"):
-        lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
-    lines.append(f"  output in {summary['out_dir']}")
-    return "\n".join(lines)
-
-
-def format_sheetflow_headline(summary: dict) -> list[str]:
-    """The sheet-flow lines of a coupled run's headline (none without a recorder): the phase-folded
-    transport peak q [m^2/s] and its phase t/T, the net rate over the whole periods after spin-up (or why
-    there is none yet), the column's top velocity at the end [m/s] and the report's path."""
-    tr = summary.get("transport")
-    if not tr:
-        return []
-    sf = summary.get("sheetflow") or {}
-    T = sf.get("period_s")
-    lines = []
-    if tr.get("peak_q") is not None:
-        note = " (spin-up only: no whole period after spin-up yet)" if tr.get("spin_up_only") else ""
-        lines.append(f"sheet flow: q peak {tr['peak_q']:.4g} m^2/s at t/T = {tr['peak_phase']:.2f}, trough "
-                     f"{tr['trough_q']:.4g} m^2/s at t/T = {tr['trough_phase']:.2f}{note}")
-    spin = tr.get("spin_up_periods", 0)
-    if tr.get("net_rate") is not None:
-        lines.append(f"net transport rate {tr['net_rate']:.4g} m^2/s over {tr['periods_averaged']} whole "
-                     f"period(s) after {spin} spin-up period(s)"
-                     + (f" (T = {T:g} s)" if T else ""))
-    else:
-        t_need = (spin + 1) * T if T else None
-        lines.append("net transport rate: none yet, the run ends before a whole period after spin-up"
-                     + (f" (needs t >= {t_need:.4g} s)" if t_need else ""))
-    hist = summary.get("sheetflow_history") or {}
-    if hist.get("u_top"):
-        u = hist["u_top"][-1]
-        lines.append(f"column top velocity {u:.4g} m/s at t = {hist['t'][-1]:.4g} s")
-    if summary.get("report"):
-        lines.append(f"report: {Path(summary['out_dir']) / summary['report']}")
-    return lines
 
 
 __all__ = ["CoupledRun", "build_simulation", "coupling_config", "format_coupled_summary",

@@ -17,8 +17,6 @@ names the step, time and sub-solve; the outputs written until then stay.
 
 from __future__ import annotations
 
-import math
-import os
 import time
 from pathlib import Path
 
@@ -32,18 +30,14 @@ from fesed.runs.checkpoint import (Checkpointer, Restart, instability_advice, ra
 from fesed.runs.progress import Progress
 from fesed.runs.control import execute
 from fesed.scene.tables import Scene
-from fesed.scene.checks import FluidDerived, derive_fluid, format_active
-from fesed.output.summary import format_checkpoints, platform_info, write_summary
+from fesed.scene.checks import derive_fluid
+from fesed.output.summary import platform_info, write_summary
+from fesed.runs.fluid_references import (MKM_FILE, channel_reference, mkm_reference,  # noqa: F401
+                                         shared_data_dir, stokes_reference)
+from fesed.runs.fluid_text import (format_fluid_check, format_fluid_start, format_fluid_summary,  # noqa: F401
+                                   format_mode)
 
 PLOT_NAME = "profiles.png"
-MKM_FILE = Path("mkm_channel_retau180") / "DNS_channel_Retau_180.d"
-
-
-def shared_data_dir() -> Path | None:
-    """The shared data folder: $FESED_SHARED_DATA, else <repo>/../shared/data; None where absent."""
-    env = os.environ.get("FESED_SHARED_DATA")
-    path = Path(env) if env else Path(__file__).resolve().parents[3] / "shared" / "data"
-    return path if path.is_dir() else None
 
 
 # --------------------------------------------------------------------------------------------- backends
@@ -197,100 +191,6 @@ class _ColumnRun(_SolverRun):
 
 
 # ------------------------------------------------------------------------------------------ references
-def stokes_reference(scene: Scene, derived: FluidDerived, profiles: dict, edges: np.ndarray | None) -> dict:
-    """The analytic periodic Stokes layer at the output times, averaged as ``ux`` is, and the error.
-
-    Channel: layer means (6-point Gauss-Legendre per layer, exact to ~1e-10 for these layers); column:
-    values at the cell centres. Returns ``ux_analytic`` (nt, ny) and the measurement dict.
-    """
-    from fesed.column.reference import stokes_layer
-    from fesed.fluid.config import OscillatoryForcing
-
-    f = scene.fluid.forcing
-    cfg = derived.config
-    nu, height = (cfg.fluid.nu, cfg.height) if derived.mode == "channel" else (cfg.nu, cfg.H)
-    kw = {"nu": nu, "H": height, "u1": f.u1, "u2": f.u2, "period": f.period}
-    t = np.asarray(profiles["t"], dtype=float)
-    if edges is not None:
-        xg, wg = np.polynomial.legendre.leggauss(6)
-        lo, hi = edges[:-1], edges[1:]
-        yq = 0.5 * (lo + hi)[:, None] + 0.5 * (hi - lo)[:, None] * xg[None, :]  # (ny, 6)
-        vals = stokes_layer(yq[None, :, :], t[:, None, None], **kw)  # (nt, ny, 6)
-        ua = 0.5 * (vals * wg).sum(axis=2)
-    else:
-        ua = stokes_layer(np.asarray(profiles["y"])[None, :], t[:, None], **kw)
-    amplitude = OscillatoryForcing(u1=f.u1, u2=f.u2, period=f.period).amplitude
-    ux = np.asarray(profiles["ux"])
-    err = np.abs(ux - ua) / amplitude if ux.size else np.zeros((0, len(profiles["y"])))
-    worst = np.unravel_index(int(np.argmax(err)), err.shape) if err.size else None
-    return ua, {
-        "reference": "analytic periodic laminar Stokes layer of the finite depth (fesed.column.reference)",
-        "averaging": "layer means" if edges is not None else "cell-centre values",
-        "amplitude": amplitude,
-        "max_error": float(err.max()) if err.size else None,
-        "max_error_at": {"t": float(t[worst[0]]), "y": float(profiles["y"][worst[1]])} if worst else None,
-        "rms_error": float(np.sqrt(np.mean(err**2))) if err.size else None,
-        "n_outputs": len(t),
-        "period": f.period,
-        "u1": f.u1,
-        "u2": f.u2,
-        "nu": nu,
-        "height": height,
-        "t0": derived.t0,
-        "stokes_thickness": derived.facts.get("stokes_thickness_m"),
-    }
-
-
-def channel_reference(scene: Scene, derived: FluidDerived, profiles: dict, run) -> dict:
-    """Wall units of a pressure-driven half channel: u_tau, Re_tau, U+ at the centreline, steadiness and,
-    where the MKM (1999) DNS file is found, the relative error of U+ against it."""
-    cfg, f = derived.config, scene.fluid.forcing
-    nu, rho, height = (
-        (cfg.nu, cfg.rho, cfg.H) if derived.mode == "column" else (cfg.fluid.nu, cfg.fluid.rho, cfg.height)
-    )
-    u_tau = math.sqrt(height * abs(f.dpdx) / rho)
-    ux = np.asarray(profiles["ux"])
-    if not len(ux):
-        return {}
-    y, last = np.asarray(profiles["y"]), ux[-1]
-    out = {
-        "u_tau": u_tau,
-        "re_tau": u_tau * height / nu,
-        "u_plus_top_cell": float(last[-1] / u_tau),
-        "bulk_velocity": float(np.trapz(last, y) / height) if len(y) > 1 else float(last[0]),
-        "steady_change": float(np.max(np.abs(ux[-1] - ux[-2])) / max(np.max(np.abs(ux[-1])), 1e-300))
-        if len(ux) > 1
-        else None,
-    }
-    if derived.mode == "column":
-        out["wall_shear_over_u_tau2"] = float(nu * run.solver.wall_shear_rate() / u_tau**2)
-    mkm = mkm_reference(derived, out["re_tau"])
-    if mkm is not None:
-        y_plus, u_plus = y * u_tau / nu, last / u_tau
-        for lo in (30.0, 50.0):
-            sel = (mkm["y_plus"] > lo) & (mkm["y_plus"] <= y_plus.max())
-            model = np.interp(mkm["y_plus"][sel], y_plus, u_plus)
-            out[f"mkm_max_rel_error_y_plus_gt_{int(lo)}"] = float(
-                np.max(np.abs(model - mkm["U_plus"][sel]) / mkm["U_plus"][sel])
-            )
-        out["mkm_file"] = mkm["path"]
-        out["mkm_re_tau"] = float(mkm["y_plus"].max())
-    return out
-
-
-def mkm_reference(derived: FluidDerived, re_tau: float) -> dict | None:
-    """The MKM (1999) Re_tau = 178 DNS profile, for a turbulence model at Re_tau within 10 % of it and where
-    the data file is found (see :func:`shared_data_dir`); else None."""
-    turbulent = derived.active.get("closure") not in ("laminar", None)
-    data = shared_data_dir()
-    if not turbulent or abs(re_tau / 178.12 - 1.0) > 0.1 or data is None or not (data / MKM_FILE).is_file():
-        return None
-    from fesed.column.reference import read_mkm_channel
-
-    return {**read_mkm_channel(data / MKM_FILE), "path": str(data / MKM_FILE)}
-
-
-# ------------------------------------------------------------------------------------------------- run
 def run_fluid_scene(scene: Scene, out_dir: str | Path, progress: bool = True, *,
                     checkpoint_every: float | None = None, restart: Restart | None = None,
                     checkpoint_keep: int | None = None) -> dict:
@@ -497,105 +397,4 @@ class FluidRun:
         return PLOT_NAME
 
 
-# ----------------------------------------------------------------------------------------------- text
-def format_mode(active: dict) -> str:
-    """A short label of the mode and closure: "2D VANS channel, laminar", "1DV column, k-omega ..."."""
-    if active["fluid_mode"] == "channel":
-        sgs = "" if active["sgs_model"] == "none" else f" ({active['sgs_model']})"
-        return f"{active['dimension']}D VANS channel, {active['closure']}{sgs}"
-    return f"1DV column, {active['closure']}"
-
-
-def format_fluid_check(scene: Scene, d: FluidDerived) -> str:
-    """The resolved essentials of a valid fluid scene, as printed by ``fesed check``."""
-    cfg, f, facts = d.config, scene.fluid.forcing, d.facts
-    if d.mode == "channel":
-        size = [cfg.length, cfg.height] + ([cfg.depth] if cfg.dim == 3 else [])
-        grading = "uniform" if cfg.grading == 1 else f"graded {cfg.grading:g}:1 toward the bed"
-        geometry = (
-            f"{' x '.join(f'{v:.4g}' for v in size)} m, {' x '.join(map(str, d.active['mesh']))} "
-            f"{cfg.cell} cells {grading}"
-        )
-    else:
-        geometry = f"H = {cfg.H:.4g} m, {cfg.n_cells} cells (tanh grading {cfg.grading:g})"
-    geometry += f", bed cell {facts['bed_cell_m']:.3g} m"
-    if f.kind == "wave":
-        forcing = (
-            f"wave u1 = {f.u1:.4g} m/s, u2 = {f.u2:.4g} m/s, T = {f.period:.4g} s (Stokes delta = "
-            f"{facts['stokes_thickness_m']:.3g} m, Re_delta = {facts['re_delta']:.4g}, bed cell = "
-            f"delta / {1 / facts['bed_cell_over_delta']:.3g})"
-        )
-        step = f"dt = {d.dt:.4g} s = T/{facts['steps_per_period']:.4g}"
-    else:
-        forcing = (
-            f"pressure gradient dp/dx = {f.dpdx:.4g} Pa/m (u_tau = {facts['u_tau']:.4g} m/s, Re_tau = "
-            f"{facts['re_tau']:.4g}, bed cell y+ = {facts['bed_cell_y_plus']:.3g})"
-        )
-        step = f"dt = {d.dt:.4g} s"
-    lines = [
-        f"scene {scene.name}: OK - {scene.description}",
-        f"  fluid       {format_active(d.active)}",
-        f"  geometry    {geometry}",
-        f"  forcing     {forcing}",
-        f"  time step   {step}",
-        (
-            f"  run         t = {d.t0:.4g} .. {scene.run.t_end:.4g} s: {d.nsteps} steps, "
-            f"{d.n_outputs} outputs "
-            f"(every {d.output_steps} steps)"
-        ),
-    ]
-    if d.stokes_reference:
-        lines.append("  reference   analytic laminar Stokes layer (error in summary.json, plot profiles.png)")
-    lines += [f"  warning: {w}" for w in d.warnings]
-    return "\n".join(lines)
-
-
-def format_fluid_start(scene: Scene, d: FluidDerived, out_dir: Path) -> str:
-    """The start-up lines of ``fesed run``: active models, steps and the output folder."""
-    f = scene.fluid.forcing
-    per = f" = T/{d.facts['steps_per_period']:.4g}" if f.kind == "wave" else ""
-    return (
-        f"fesed: {scene.name}: fluid {format_active(d.active)}\n"
-        f"fesed: {scene.name}: {d.nsteps} steps of dt = {d.dt:.4g} s{per}, {d.n_outputs} outputs, "
-        f"output in {out_dir}"
-    )
-
-
-def format_fluid_summary(summary: dict) -> str:
-    """A few lines describing a finished fluid run (from the dict that run_fluid_scene returns)."""
-    lines = [
-        (
-            f"{summary['scene_name']}: {summary['status']} after {summary['nsteps']} of "
-            f"{summary['nsteps_planned']} steps (t = {summary['time_reached']:.4g} s), "
-            f"{summary['mode']} mode, "
-            f"{summary['n_dofs']} dofs"
-        ),
-        (
-            f"  wall {summary['wall_time_s']:.3g} s (setup {summary['timers_s']['setup']:.3g} s), "
-            f"{summary['steps_per_second']:.4g} steps/s"
-        ),
-    ]
-    st = summary["measurements"].get("stokes_layer")
-    if st and st.get("max_error") is not None:
-        lines.append(
-            f"  Stokes layer: max |u - u_analytic| = {100 * st['max_error']:.3g} % of max|u_inf| = "
-            f"{st['amplitude']:.4g} m/s over {st['n_outputs']} outputs ({st['averaging']})"
-        )
-    ch = summary["measurements"].get("channel")
-    if ch:
-        text = f"  channel: Re_tau = {ch['re_tau']:.4g}, U+ in the top cell = {ch['u_plus_top_cell']:.4g}"
-        if "mkm_max_rel_error_y_plus_gt_30" in ch:
-            text += (
-                f"; U+ vs MKM DNS: max error {100 * ch['mkm_max_rel_error_y_plus_gt_30']:.3g} % for y+ > 30, "
-                f"{100 * ch['mkm_max_rel_error_y_plus_gt_50']:.3g} % for y+ > 50"
-            )
-        lines.append(text)
-    if summary.get("checkpoints"):
-        lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
-    if summary.get("failure"):
-        lines.append(f"  {summary['failure']['message']}")
-    if summary.get("error"):
-        lines.append(f"  error: {summary['error']}")
-    files = [f for f in (summary["outputs"]["fields"], summary["outputs"]["plot"]) if f]
-    lines.append(f"  output: {summary['out_dir']} ({', '.join(files + ['summary.json'])})")
-    return "\n".join(lines)
+__all__ = ["FluidRun", "format_fluid_check", "format_fluid_start", "format_fluid_summary", "run_fluid_scene"]

@@ -155,3 +155,15 @@ def test_petsc_options_reach_the_column_solvers_ksp(how, tmp_path):
     assert "KSP Object: (fesed_column_momentum_)" in out
     views = out.split("KSP Object: (fesed_column_momentum_)")[1:]
     assert views and all("type: gmres" in v.split("PC Object")[0] for v in views)
+
+
+def test_a_restarted_run_continues_its_thermo_csv_bit_for_bit(collision, tmp_path, capsys):
+    """Cut at t = 2e-4 s (step 250, a checkpoint) and extended to 4e-4 s by a restart: thermo.csv ends as
+    the uninterrupted run's, byte for byte (the rows from the restart's step on are written again)."""
+    full, _, _ = collision
+    cut = tmp_path / "cut"
+    assert main(["run", TWO, "--out", str(cut), "--no-progress", "--thermo", "25", "--set", "run.t_end=2e-4",
+                 "--checkpoint-every", "1e-4"]) == 0
+    assert read_thermo(cut)["step"].tolist()[-1] == 250
+    assert main(["run", "--restart", str(cut), "--set", "run.t_end=4e-4", "--no-progress", "--thermo", "25"]) == 0
+    assert (cut / "thermo.csv").read_text() == (full / "thermo.csv").read_text()

@@ -10,6 +10,7 @@ pairs, each overlapping (d - s) / d, as dem.contacts() lists them."""
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 
@@ -167,3 +168,15 @@ def test_a_restarted_run_continues_its_thermo_csv_bit_for_bit(collision, tmp_pat
     assert read_thermo(cut)["step"].tolist()[-1] == 250
     assert main(["run", "--restart", str(cut), "--set", "run.t_end=4e-4", "--no-progress", "--thermo", "25"]) == 0
     assert (cut / "thermo.csv").read_text() == (full / "thermo.csv").read_text()
+
+
+def test_a_fluid_run_ends_with_its_top_velocity_on_eq_12(tmp_path, capsys):
+    """The 1DV Stokes layer (u1/10 of case 2): far above the layer (delta = sqrt(2 nu / omega) = 1.3 mm,
+    the top at 74 mm) the headline's U top is the free stream of eq. 12 at the end time."""
+    from fesed.sheetflow.run import free_stream
+
+    assert main(["run", "stokes-layer-1dv", "--out", str(tmp_path), "--no-progress", "-q",
+                 "--set", "run.t_end=0.5", "--set", "output.plots=false"]) == 0
+    m = re.search(r"U top (\S+) m/s \(y = (\S+) m\) at t = (\S+) s", capsys.readouterr().out)
+    assert m and float(m.group(3)) == 0.5
+    assert float(m.group(1)) == pytest.approx(free_stream(0.5, 0.106, 0.022, 5.0), rel=1e-3)

@@ -74,3 +74,21 @@ def test_sheetflow_thermo_rows_carry_the_latest_q(done):
         k = np.flatnonzero(tr["t_s"] <= t + 1e-12)[-1]
         assert q == tr["q_fluid_m2_s"][k]
     assert s["thermo"]["last"]["contacts"] > 0  # a settled bed: its grains touch
+
+
+def test_sheetflow_thermo_kinetic_energy_is_the_snapshots(done):
+    """The last thermo row (t = T) against the kinetic energy recomputed from the particle snapshot written
+    at the same time: sum over mobile grains of m v^2 / 2 + I w^2 / 2, m = rho_s 4/3 pi r^3, I = 2/5 m r^2."""
+    import meshio
+
+    out, s, _ = done
+    th = read_thermo(out)
+    name = s["snapshots"]["last"]  # written at t = T, the run's end
+    t_snap = T
+    assert th["t_s"][-1] == pytest.approx(t_snap, rel=1e-12)
+    pd = meshio.read(out / name).point_data
+    mobile = pd["frozen"] == 0
+    r, v, w = pd["radius"][mobile], pd["velocity"][mobile], pd["omega"][mobile]
+    m = 2650.0 * 4.0 / 3.0 * np.pi * r**3
+    ke = float(np.sum(0.5 * m * np.sum(v**2, axis=1)) + np.sum(0.5 * 0.4 * m * r**2 * np.sum(w**2, axis=1)))
+    assert ke > 0 and th["kinetic_energy_J"][-1] == pytest.approx(ke, rel=1e-9)

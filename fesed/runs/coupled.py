@@ -56,7 +56,8 @@ from fesed.scene.active_terms import active_terms
 from fesed.runs.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
                               start_checkpointing)
 from fesed.runs.outside import STOPPED, GrainsOutside
-from fesed.runs.coupled_results import BED_PLOT, SETTLING_PLOT, buoyant_weight, coupled_measurements, plot_results  # noqa: F401
+from fesed.runs.coupled_results import (BED_PLOT, SETTLING_PLOT, buoyant_weight,  # noqa: F401
+                                       coupled_measurements, plot_results)
 from fesed.runs.coupled_text import format_coupled_summary, format_sheetflow_headline  # noqa: F401
 from fesed.runs.coupled_build import (build_simulation, coupling_config, fluid_force_point_data,  # noqa: F401
                                      make_simulation)

@@ -53,10 +53,10 @@ def build_simulation(scene: Scene, particles: dict | None = None, comm=None):
 
 
 def make_simulation(plan: RunPlan, particles: dict | None = None, comm=None):
-    """The ``CoupledSimulation`` of a coupled run's DEM, fluid and coupling parts: 1DV column (``ColumnFluid``) or VANS channel
-    (``ChannelFluid``, as :func:`fesed.coupling.build.channel_simulation` builds it). ``particles``: the
-    initial particle arrays (as :func:`fesed.runs.dem_build.initial_particles`; None: the DEM part's). ``comm``: an
-    mpi4py communicator of several ranks for a slab-decomposed DEM (fesed.coupling.loop): with the channel, its
+    """The ``CoupledSimulation`` of a coupled run's DEM, fluid and coupling parts: 1DV column
+    (``ColumnFluid``) or VANS channel (``ChannelFluid``, as :func:`fesed.coupling.build.channel_simulation`
+    builds it). ``particles``: the initial particle arrays (as :func:`fesed.runs.dem_build.initial_particles`;
+    None: the DEM part's). ``comm``: an mpi4py communicator of several ranks for a slab-decomposed DEM (fesed.coupling.loop): with the channel, its
     mesh is partitioned in x slabs of whole cell columns (ghost columns as wide as the DEM skin,
     ``fesed.fluid.mesh.x_slab_partition``) and the DEM gets the same cuts, fixed."""
     from fesed.coupling.loop import ChannelFluid, ColumnFluid, CoupledSimulation

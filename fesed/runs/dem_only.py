@@ -141,7 +141,8 @@ def run_dem_scene(
     checkpoint (fesed.runs.checkpoint) every that much simulated time, at the end and when interrupted;
     ``checkpoint_keep``: how many of the newest to keep (None: 2); ``restart``: continue from that
     checkpoint of this run. ``thermo_every``: a row of ``thermo.csv`` every that many steps
-    (fesed.runs.thermo; "auto": every 10 % of the run, as ``fesed run``; None or 0: none); ``thermo_echo``: print the rows to stdout.
+    (fesed.runs.thermo; "auto": every 10 % of the run, as ``fesed run``; None or 0: none);
+    ``thermo_echo``: print the rows to stdout.
     """
     run = DemRun(scene, Path(out_dir), progress=progress, engine=engine, checkpoint_every=checkpoint_every,
                  restart=restart, checkpoint_keep=checkpoint_keep, thermo_every=thermo_every,

@@ -6,12 +6,9 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from fesed.scene.schema import fmt
-
-if TYPE_CHECKING:
-    from fesed.runs.checkpoint import Checkpointer, Restart
 
 # keys a restart may change (besides the time steps): none of them changes the state's evolution, except
 # that another dem.threads (also "auto" resolved on a machine with other cores) sums the DEM's pair forces
@@ -57,10 +54,11 @@ def smaller_step(scene, fluid_failed: bool) -> list[str]:
     return out
 
 
-def instability_advice(run_dir: Path, scene, fluid_failed: bool, ckpt: Checkpointer | None) -> str:
+def instability_advice(run_dir: Path, scene, fluid_failed: bool, ckpt) -> str:
     """How to go on after a blow-up or a solver failure with a smaller step: from the run's last good
     checkpoint when there is one, else by running the scene again into a new folder (with checkpoints
-    when this run had them: it broke before the first was due)."""
+    when this run had them: it broke before the first was due). ``ckpt``: the run's
+    fesed.runs.checkpoint.Checkpointer, None without checkpoints."""
     sets = smaller_step(scene, fluid_failed)
     last = ckpt.newest() if ckpt is not None else None
     if last is not None:
@@ -101,8 +99,8 @@ def _text(v: Any) -> str:
 _ABSENT = object()
 
 
-def check_restart(restart: Restart, scene, ranks: int = 1) -> list[str]:
-    """Problems of continuing ``restart`` with the scene ``scene`` (its scene.toml with the --set
+def check_restart(restart, scene, ranks: int = 1) -> list[str]:
+    """Problems of continuing ``restart`` (a fesed.runs.checkpoint.Restart) with the scene ``scene`` (its scene.toml with the --set
     overrides) on ``ranks`` MPI ranks: a key that changes the physics, an end time before the checkpoint, a
     time step the checkpoint's time is not a multiple of, another rank count than the checkpoint's (a DEM
     or coupled run's per-rank state restarts on as many ranks); one message per problem, naming key, value

@@ -563,4 +563,5 @@ __all__ = ["OVERLAP_LIMIT", "Failure", "GuardedResult", "StabilityMonitor", "dem
            "energy_bound_speed",
            "energy_gain", "fluid_oscillation", "mechanical_energy",
            "eps_s_cap", "fluid_nonfinite", "fluid_speed", "fluid_velocity", "guarded_run", "is_solver_error",
-           "finite_or_none", "max_overlap_ratio", "pair_overlap", "particle_nonfinite", "particle_speed", "solver_failure", "wall_overlap"]
+           "finite_or_none", "max_overlap_ratio", "pair_overlap", "particle_nonfinite", "particle_speed",
+           "solver_failure", "wall_overlap"]

@@ -146,16 +146,24 @@ def format_summary(summary: dict, verbose: bool = False) -> str:
         lines.append(f"  {thermo}")
     if verbose:
         lines.append(f"  {format_shares(summary['timers_s'], summary['wall_time_s'])}")
-    if summary.get("checkpoints"):
-        lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
-    if summary.get("blow_up"):
-        lines.append(f"  {summary['blow_up']['message']}")
-    if summary.get("error"):
-        lines.append(f"  error: {summary['error']}")
+    lines += format_endings(summary, "blow_up")
     snaps = summary.get("snapshots", {})
     extra = f"{snaps['count']} snapshots in {snaps['pvd']}, " if snaps.get("count") else ""
     lines.append(f"  output: {summary['out_dir']} ({extra}summary.json)")
     return "\n".join(lines)
+
+
+def format_endings(summary: dict, failure: str) -> list[str]:
+    """The closing lines of a run's text: its checkpoints, the message of its ``failure`` entry
+    ("blow_up", "failure") and its error, where it has them."""
+    lines = []
+    if summary.get("checkpoints"):
+        lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
+    if summary.get(failure):
+        lines.append(f"  {summary[failure]['message']}")
+    if summary.get("error"):
+        lines.append(f"  error: {summary['error']}")
+    return lines
 
 
 def format_checkpoints(ck: dict) -> str:

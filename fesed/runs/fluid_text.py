@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fesed.output.summary import format_checkpoints
+from fesed.output.summary import format_endings
 from fesed.scene.checks import FluidDerived, format_active
 from fesed.scene.tables import Scene
 
@@ -105,12 +105,7 @@ def format_fluid_summary(summary: dict) -> str:
     top = format_top_velocity(summary.get("profiles") or {})
     if top:
         lines.append(f"  {top}")
-    if summary.get("checkpoints"):
-        lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
-    if summary.get("failure"):
-        lines.append(f"  {summary['failure']['message']}")
-    if summary.get("error"):
-        lines.append(f"  error: {summary['error']}")
+    lines += format_endings(summary, "failure")
     files = [f for f in (summary["outputs"]["fields"], summary["outputs"]["plot"]) if f]
     lines.append(f"  output: {summary['out_dir']} ({', '.join(files + ['summary.json'])})")
     return "\n".join(lines)

@@ -41,21 +41,23 @@ def run(scene, out: str | Path | None = None, overrides: Iterable[str] = (), *, 
     prints (active terms, start line, closing summary); the scene's warnings are Python warnings
     (UserWarning) either way.
     """
-    from fesed import cli, parallel
+    from fesed import parallel
+    from fesed.runs.command import checkpoint_interval, checkpoint_keep
+    from fesed.runs.out_dir import claim_out_dir
     from fesed.output.summary import jsonable
     from fesed.runs.dispatch import check_outside_policy, run_scene, summary_text
     from fesed.scene.active_terms import active_terms, format_active_terms
 
     scene = _resolve(scene, overrides)
-    every = cli.checkpoint_interval(None if checkpoint_every is None else repr(float(checkpoint_every)),
+    every = checkpoint_interval(None if checkpoint_every is None else repr(float(checkpoint_every)),
                                     scene)
-    keep = cli.checkpoint_keep(None if checkpoint_keep is None else str(checkpoint_keep), every)
+    keep = checkpoint_keep(None if checkpoint_keep is None else str(checkpoint_keep), every)
     check_outside_policy(scene)
     say = print if verbose else None
     held = {}
 
     def claim():
-        path, held["lock"] = cli.claim_out_dir(scene.name, None if out is None else str(out), overwrite)
+        path, held["lock"] = claim_out_dir(scene.name, None if out is None else str(out), overwrite)
         return path
 
     with parallel.serial_mpi_defaults():

@@ -92,8 +92,30 @@ def _threads_text(threads: int | str) -> str:
     return f"{resolve_threads(threads)} thread(s)" + (" (auto)" if threads == "auto" else "")
 
 
-def format_summary(summary: dict) -> str:
-    """A few lines describing a finished run (from the dict that run_dem_scene returns)."""
+def format_thermo(thermo: dict | None) -> str | None:
+    """One line on a run's last thermo row (summary.json ``thermo``, fesed.runs.thermo), or None."""
+    last = (thermo or {}).get("last")
+    if not last:
+        return None
+    def g(v, spec):
+        return "n/a" if v is None else format(v, spec)
+
+    text = (f"at step {last['step']}: kinetic energy {g(last['kinetic_energy_J'], '.4g')} J, max overlap "
+            f"{g(last['max_overlap_d'], '.3g')} d, {last['contacts']} contacts")
+    if last.get("q_m2_s") is not None:
+        text += f", q = {last['q_m2_s']:.4g} m^2/s"
+    return text + f" ({thermo['file']}, every {thermo['every_steps']} steps)"
+
+
+def format_shares(timers: dict, total: float) -> str:
+    """The wall-time shares of a run's top-level phases (``timers_s`` without dotted sub-timers) [%]."""
+    parts = [f"{k} {100 * v / total:.0f}%" for k, v in timers.items() if "." not in k and total > 0 and v > 0]
+    return "phases: " + ", ".join(parts)
+
+
+def format_summary(summary: dict, verbose: bool = False) -> str:
+    """A few lines describing a finished run (from the dict that run_dem_scene returns); ``verbose``: with
+    the phases' shares of the wall time."""
     lines = [
         (
             f"{summary['scene_name']}: {summary['status']} after {summary['nsteps']} of "
@@ -120,16 +142,29 @@ def format_summary(summary: dict) -> str:
         )
     elif col:
         lines.append("  collision: the particles never touched")
-    if summary.get("checkpoints"):
-        lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
-    if summary.get("blow_up"):
-        lines.append(f"  {summary['blow_up']['message']}")
-    if summary.get("error"):
-        lines.append(f"  error: {summary['error']}")
+    thermo = format_thermo(summary.get("thermo"))
+    if thermo:
+        lines.append(f"  {thermo}")
+    if verbose:
+        lines.append(f"  {format_shares(summary['timers_s'], summary['wall_time_s'])}")
+    lines += format_endings(summary, "blow_up")
     snaps = summary.get("snapshots", {})
     extra = f"{snaps['count']} snapshots in {snaps['pvd']}, " if snaps.get("count") else ""
     lines.append(f"  output: {summary['out_dir']} ({extra}summary.json)")
     return "\n".join(lines)
+
+
+def format_endings(summary: dict, failure: str) -> list[str]:
+    """The closing lines of a run's text: its checkpoints, the message of its ``failure`` entry
+    ("blow_up", "failure") and its error, where it has them."""
+    lines = []
+    if summary.get("checkpoints"):
+        lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
+    if summary.get(failure):
+        lines.append(f"  {summary[failure]['message']}")
+    if summary.get("error"):
+        lines.append(f"  error: {summary['error']}")
+    return lines
 
 
 def format_checkpoints(ck: dict) -> str:

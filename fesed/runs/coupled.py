@@ -24,7 +24,7 @@ in ``plot`` (null when none; a plotting failure is a warning, never a failed run
 Sheet flow (a scene with ``[particles.bed]``, :mod:`fesed.sheetflow.run`): the settled bed is built or
 loaded from its cache before the simulation (timer ``bed``) and becomes the DEM's particles (frozen grains
 included); with the wave forcing and ``[sheetflow]`` the ``SheetFlowRecorder`` of
-:mod:`fesed.sheetflow.recorder` is called after every coupling step. ``summary.json`` then adds ``bed``,
+:mod:`fesed.sheetflow.output` is called after every coupling step. ``summary.json`` then adds ``bed``,
 ``grains`` (conservation and top-layer velocity checks), ``sheetflow_history`` (per chunk: top-layer mean x
 velocity, column top velocity and eq. 12) and the recorder's ``transport``, ``sheetflow`` and ``plots``;
 the fluidized-bed measurement and ``bed.png`` are left out. ``run.t_end`` is an absolute time (a column
@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -57,71 +56,23 @@ from fesed.scene.active_terms import active_terms
 from fesed.runs.checkpoint import (Checkpointer, Restart, instability_advice, random_state, set_random_state,
                               start_checkpointing)
 from fesed.runs.outside import STOPPED, GrainsOutside
-from fesed.runs.dem_only import (_timed, blow_up_report, build_dem, find_blow_up, mpi_summary, prepare_out_dir,
-                             write_snapshot)
+from fesed.runs.coupled_results import (BED_PLOT, SETTLING_PLOT, buoyant_weight,  # noqa: F401
+                                       coupled_measurements, plot_results)
+from fesed.runs.coupled_text import format_coupled_summary, format_sheetflow_headline  # noqa: F401
+from fesed.runs.coupled_build import (build_simulation, coupling_config, fluid_force_point_data,  # noqa: F401
+                                     make_simulation)
+from fesed.runs.dem_only import blow_up_report, find_blow_up, mpi_summary, prepare_out_dir, write_snapshot
+from fesed.runs.plan import RunPlan, plan_run
 from fesed.runs.progress import Progress
+from fesed.runs.thermo import start_thermo
+from fesed.runs.timers import timed
 from fesed.runs.control import execute
 from fesed.scene.tables import Scene
-from fesed.scene.dem_derived import derive
-from fesed.scene.fluid_config import fluid_config
-from fesed.scene.plan import coupling_config
-from fesed.sheetflow.run import SheetFlowRun, is_sheetflow
+from fesed.scene.dem_derived import Derived, derive
+from fesed.sheetflow.run import SheetFlowRun
 from fesed.output.summary import platform_info, threads_info, write_summary
 from fesed.output.vtk import ParticleSeries
 
-SETTLING_PLOT, BED_PLOT = "settling.png", "bed.png"
-FORCE_OUTPUT = ("drag", "lift", "pressure", "buoyancy", "added_mass")
-
-
-def fluid_force_point_data(n: int, forces: dict) -> dict:
-    """The fluid force components of the last coupling step per particle [N] (zero when off) and their sum
-    ``fluid_force``, as extra snapshot point data."""
-    data = {name: np.asarray(forces.get(name, np.zeros((n, 3))), dtype=np.float64) for name in FORCE_OUTPUT}
-    data["fluid_force"] = sum(data.values())
-    return data
-
-
-def build_simulation(scene: Scene, particles: dict | None = None, comm=None):
-    """The ``CoupledSimulation`` of a coupled scene: 1DV column (``ColumnFluid``) or VANS channel
-    (``ChannelFluid``, as :func:`fesed.coupling.build.channel_simulation` builds it). ``particles``: the
-    initial particle arrays (as :func:`fesed.runs.dem_only.initial_particles`; None: the scene's). ``comm``: an
-    mpi4py communicator of several ranks for a slab-decomposed DEM (fesed.coupling.loop): with the channel, its
-    mesh is partitioned in x slabs of whole cell columns (ghost columns as wide as the DEM skin,
-    ``fesed.fluid.mesh.x_slab_partition``) and the DEM gets the same cuts, fixed."""
-    from fesed.coupling.loop import ChannelFluid, ColumnFluid, CoupledSimulation
-
-    cfg = fluid_config(scene.fluid)
-    dom = scene.domain
-    cuts = None
-    if scene.fluid.mode != "column":
-        from fesed.fluid import VANSChannel
-        from fesed.fluid.mesh import x_slab_partition
-
-        with x_slab_partition(ghost_width=scene.dem.skin):
-            channel = VANSChannel(cfg, comm=comm if comm is not None else _world(), eps_f=True,
-                                  particle_flux=True, force=True)
-        if channel.domain.x_cuts is not None:  # (several ranks) the DEM's slabs are the mesh's
-            cuts = channel.domain.x_cuts[1:-1]
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="DEM time step")
-        dem = build_dem(scene, particles=particles, comm=comm, cuts=cuts)
-    if scene.fluid.mode == "column":
-        from fesed.column import ColumnSolver
-
-        area = (dom.hi[0] - dom.lo[0]) * (dom.hi[2] - dom.lo[2])
-        fluid = ColumnFluid(ColumnSolver(cfg, implicit_drag=scene.coupling.implicit_drag), area,
-                            q=scene.coupling.inflow)
-    else:
-        depth = None if cfg.depth is not None else dom.hi[2] - dom.lo[2]
-        fluid = ChannelFluid(channel.solver, body_force=channel.body_force,
-                             depth=depth)
-    return CoupledSimulation(fluid, dem, coupling_config(scene))
-
-
-def _world():
-    from mpi4py import MPI
-
-    return MPI.COMM_WORLD
 
 
 def _fluid_velocity(fluid):
@@ -141,7 +92,9 @@ def _fluid_nonfinite(fluid):
 
 def run_coupled_scene(scene: Scene, out_dir: str | Path, progress: bool = True, *,
                       checkpoint_every: float | None = None, restart: Restart | None = None,
-                      checkpoint_keep: int | None = None) -> dict:
+                      checkpoint_keep: int | None = None, thermo_every: int | str | None = None,
+                      thermo_echo: bool = False, plan: RunPlan | None = None,
+                      derived: Derived | None = None) -> dict:
     """Run a coupled scene with snapshots and a summary in ``out_dir`` (created); returns the summary.
 
     ``status``: "ok", "blow-up" (NaN/Inf or a speed above dem.max_speed), "grains-outside" (grains left
@@ -149,10 +102,13 @@ def run_coupled_scene(scene: Scene, out_dir: str | Path, progress: bool = True, 
     "grains-frozen", "grains-removed" (the run went on under that policy and grains were handled; its
     ``outside`` block counts them, fesed.runs.outside), "interrupted" or "error" (the solver raised; re-raised
     once the summary is written). ``checkpoint_every`` [s], ``checkpoint_keep`` and ``restart``: as
-    :func:`fesed.runs.dem_only.run_dem_scene` (checkpoints at coupling steps).
+    :func:`fesed.runs.dem_only.run_dem_scene` (checkpoints at coupling steps); ``thermo_every`` [coupling
+    steps] and ``thermo_echo``: as there (fesed.runs.thermo; with the sheet-flow q column). ``plan`` and
+    ``derived``: the scene's fesed.runs.plan.RunPlan and fesed.scene.checks.derive if the caller has them.
     """
     return execute(CoupledRun(scene, Path(out_dir), progress=progress, checkpoint_every=checkpoint_every,
-                              restart=restart, checkpoint_keep=checkpoint_keep))
+                              restart=restart, checkpoint_keep=checkpoint_keep, thermo_every=thermo_every,
+                              thermo_echo=thermo_echo, plan=plan, derived=derived))
 
 
 class CoupledRun:
@@ -160,10 +116,13 @@ class CoupledRun:
 
     def __init__(self, scene: Scene, out_dir: Path, *, progress: bool = True,
                  checkpoint_every: float | None = None, restart: Restart | None = None,
-                 checkpoint_keep: int | None = None):
+                 checkpoint_keep: int | None = None, thermo_every: int | str | None = None,
+                 thermo_echo: bool = False, plan: RunPlan | None = None, derived: Derived | None = None):
         self._wall0 = time.perf_counter()
         self.scene, self.out_dir = scene, out_dir
-        self.derived = derive(scene)
+        # the scene read once, here: the modules below get their parts (fesed.runs.plan)
+        self.plan = plan_run(scene) if plan is None else plan
+        self.derived = derive(scene) if derived is None else derived
         self.timers = dict.fromkeys(["setup", "output", "checks", "measure"], 0.0)
         self.status, self.blow_up, self.error, self.step = "ok", None, None, 0
         self.outside_stop = None  # the report of grains that left the fluid under coupling.outside = "error"
@@ -171,13 +130,13 @@ class CoupledRun:
         self.sheetflow = None  # fesed.sheetflow.run.SheetFlowRun of a scene with [particles.bed]
         # several MPI ranks (mpirun): the slab-decomposed DEM, the column on every rank, files from rank 0
         self.comm = parallel.world()
-        with _timed(self.timers, "setup"):
+        with timed(self.timers, "setup"):
             parallel.on_root(self.comm, prepare_out_dir, out_dir, scene)
-            if is_sheetflow(scene):
-                with _timed(self.timers, "bed"):
-                    self.sheetflow = SheetFlowRun(scene, out_dir, comm=self.comm)
-            self.sim = build_simulation(scene, self.sheetflow.particles() if self.sheetflow else None,
-                                        comm=self.comm)
+            if self.plan.sheetflow is not None:
+                with timed(self.timers, "bed"):
+                    self.sheetflow = SheetFlowRun(self.plan.sheetflow, out_dir, comm=self.comm)
+            self.sim = make_simulation(self.plan, self.sheetflow.particles() if self.sheetflow else None,
+                                       comm=self.comm)
             if self.sheetflow:
                 self.sheetflow.attach(self.sim, restoring=restart is not None)
             fluid = self.sim.fluid
@@ -211,6 +170,8 @@ class CoupledRun:
         start_checkpointing(self, Checkpointer(out_dir, checkpoint_every, self.dt_f, "coupled", scene, restart,
                                                comm=self.comm, keep=checkpoint_keep)
                             if checkpoint_every else None, restart)
+        self.thermo = start_thermo(out_dir, thermo_every, self.nsteps, sheetflow=self.sheetflow is not None,
+                                   comm=self.comm, echo=thermo_echo, bar=self.bar, start_step=self.step)
 
     # ---- checkpoints -----------------------------------------------------------------------------------
     def checkpoint_state(self) -> dict:
@@ -242,7 +203,7 @@ class CoupledRun:
 
     def _checkpoint(self) -> None:
         self.timers.setdefault("checkpoint", 0.0)  # (in every checkpoint's timers, the first one's too)
-        with _timed(self.timers, "checkpoint"):
+        with timed(self.timers, "checkpoint"):
             wall = self._wall_before + time.perf_counter() - self._wall0
             self.ckpt.write(self.checkpoint_state(), self.step, self.sim.t, wall)
 
@@ -255,6 +216,7 @@ class CoupledRun:
             self._consistent, self._output_pending = True, True
             self._write_outputs()
             self._output_pending = False
+        self._thermo_row()
         tick = max(1, self.nsteps // 100)
         while self.step < self.nsteps:
             self._consistent = False
@@ -262,6 +224,8 @@ class CoupledRun:
             # samples at the chunk ends of the run without checkpoints, so that checkpoints change nothing
             natural = min(next_output, self._chunk_start + tick)
             target = natural if self.ckpt is None else min(natural, self.ckpt.next_step(self.step))
+            if self.thermo is not None:  # (sim.run's chunks join bit for bit: rows change nothing)
+                target = min(target, self.thermo.next_step(self.step))
             try:
                 sim.run(steps=target - self.step,
                         callback=self.sheetflow.after_step if self.sheetflow else None)
@@ -279,7 +243,7 @@ class CoupledRun:
                 self.status, self.step = "solver-failure", int(sim.steps)
                 return
             self.step = target
-            with _timed(self.timers, "checks"):
+            with timed(self.timers, "checks"):
                 bad = find_blow_up(sim.dem, self.scene.dem.max_speed)
                 fluid_bad = None if bad is not None else _fluid_nonfinite(sim.fluid)
                 bad = bad or (fluid_bad and fluid_bad.at(self.step, sim.t).blow_up_dict())
@@ -288,10 +252,12 @@ class CoupledRun:
                 return
             if target == natural:
                 self._chunk_start = target
-                with _timed(self.timers, "measure"):
+                with timed(self.timers, "measure"):
                     self._sample()
                 if target == next_output:
                     self._output_step()
+            if self.thermo is not None and self.thermo.due(target, self.nsteps):
+                self._thermo_row()
             self._consistent = True
             if self.ckpt is not None and self.ckpt.due(self.step):
                 self._checkpoint()
@@ -299,6 +265,15 @@ class CoupledRun:
             # (under MPI a Ctrl-C may reach some ranks only: all stop at this chunk or none)
             if self.defer_interrupt and parallel.any_rank(self.comm, self.stop_requested):
                 raise KeyboardInterrupt
+
+    def _thermo_row(self) -> None:
+        """A row of thermo.csv now (fesed.runs.thermo), with the sheet-flow recorder's latest q."""
+        if self.thermo is None:
+            return
+        rec = self.sheetflow.recorder if self.sheetflow else None
+        q = rec.series["q_fluid_m2_s"][-1] if rec is not None and rec.series["q_fluid_m2_s"] else None
+        with timed(self.timers, "thermo"):
+            self.thermo.record(self.step, self.sim.t, self.sim.dem, q)
 
     def _stop_outside(self, e: GrainsOutside) -> None:
         """Stop at the step whose start found grains outside the fluid (coupling.outside = "error")."""
@@ -316,7 +291,7 @@ class CoupledRun:
         """The outputs of an output step (``first``: the run's first, with its history record): profiles
         first, in memory, then the files. The state is complete before the files: a checkpoint taken when
         they fail (an I/O error, fesed.runs.control) records them as pending, and the restart writes them."""
-        with _timed(self.timers, "output"):
+        with timed(self.timers, "output"):
             self._record_profiles()
         if first:
             self._record_history()
@@ -328,7 +303,7 @@ class CoupledRun:
         sim = self.sim
         n = len(self.series.entries) if self.series else 0
         try:
-            with _timed(self.timers, "output"):
+            with timed(self.timers, "output"):
                 if self.series is not None:
                     forces = fluid_force_point_data(sim.dem.n, sim.forces)
                     write_snapshot(self.series, sim.dem, sim.t, extra=forces)
@@ -390,55 +365,6 @@ class CoupledRun:
         self.blow_up["restart"] = instability_advice(self.out_dir, self.scene, fluid_failed, self.ckpt)
         self.blow_up["message"] += f"; {self.blow_up['restart']}"
 
-    # ---- results ---------------------------------------------------------------------------------------
-    def measurements(self) -> dict:
-        from fesed.closures import settling_velocity
-
-        sim, scene, out = self.sim, self.scene, {}
-        dem, comm = sim.dem, self.comm
-        rho_f, mu_f = sim.fluid.rho, sim.fluid.mu
-        g = float(np.linalg.norm(scene.body.gravity))
-        d = 2.0 * np.asarray(dem.radius)
-        rho_s = np.asarray(sim.rho_s)
-        n = parallel.n_global(dem)
-        if n == 1 and comm is not None:  # the one grain, on every rank (collective)
-            one = parallel.gather_particles(dem, {"d": d, "rho_s": rho_s, "v": dem.v, "x": dem.x},
-                                            root_only=False)
-            d, rho_s, v, x = one["d"], one["rho_s"], one["v"], one["x"]
-        else:
-            v, x = np.asarray(dem.v), np.asarray(dem.x)
-        if n == 1 and scene.coupling.drag != "none" and g > 0 and rho_s[0] > rho_f:
-            w_law = settling_velocity(scene.coupling.drag, float(d[0]), float(rho_s[0]), rho_f=rho_f,
-                                      mu_f=mu_f, g=g)
-            w = -float(v[0, 1])
-            out["settling"] = {
-                "diameter_m": float(d[0]),
-                "terminal_velocity_m_s": w,
-                "drag_law": scene.coupling.drag,
-                "drag_law_terminal_velocity_m_s": w_law,
-                "rel_error": w / w_law - 1.0,
-                "height_m": float(x[0, 1]),
-            }
-        elif n > 1 and self.samples["t"] and not self.sheetflow:  # a fluidized bed's, not a sheet flow's
-            weight = self._buoyant_weight()
-            dp = float(np.mean(self.samples["dp"]))
-            speed = np.linalg.norm(v, axis=1)
-            vy_sum, vmax = parallel.reduce(comm, float(np.sum(v[:, 1]))), float(np.max(speed, initial=0.0))
-            out["bed"] = {
-                "samples": len(self.samples["t"]),
-                "from_t_s": self.samples["t"][0],
-                "mean_eps_f_core": float(np.nanmean(self.samples["eps_core"])),
-                "pressure_drop_Pa": dp,
-                "buoyant_weight_per_area_Pa": weight,
-                "pressure_drop_over_weight": dp / weight if weight else math.nan,
-                "mean_bed_top_m": float(np.mean(self.samples["bed_top"])),
-                "mean_vy_m_s": (float(np.mean(v[:, 1])) if comm is None else vy_sum / n),
-                "max_speed_m_s": (float(np.max(speed)) if comm is None
-                                  else float(parallel.reduce(comm, vmax, "max"))),
-                "inflow_m_s": scene.coupling.inflow,
-            }
-        return out
-
     def finish(self) -> dict:
         sim, scene = self.sim, self.scene
         self.bar.close(sim.t)
@@ -448,14 +374,14 @@ class CoupledRun:
                 and self.ckpt.last_step != self.step):
             self._checkpoint()  # the end (to extend the run), where Ctrl-C stopped it or grains left
         self.status = sim.outside.status(self.status)
-        with _timed(self.timers, "measure"):
-            measurements = self.measurements() if self.status not in ("blow-up", "solver-failure") else {}
+        with timed(self.timers, "measure"):
+            measurements = coupled_measurements(self) if self.status not in ("blow-up", "solver-failure") else {}
         if self.status not in ("blow-up", "solver-failure") and scene.output.plots:
             t0 = time.perf_counter()
             bed_plot = ("settling" not in measurements and parallel.n_global(sim.dem) > 1
                         and self._dp_form is not None and not self.sheetflow)
-            weight = self._buoyant_weight() if bed_plot else None  # (collective)
-            self.plot, problems = parallel.on_root(self.comm, self._plot, measurements, weight)
+            weight = buoyant_weight(self) if bed_plot else None  # (collective)
+            self.plot, problems = parallel.on_root(self.comm, plot_results, self, measurements, weight)
             self.plot_warnings += problems
             self.timers["plot"] = time.perf_counter() - t0
         timers = dict(self.timers)
@@ -516,7 +442,7 @@ class CoupledRun:
         if self.ckpt is not None:
             summary["checkpoints"] = self.ckpt.summary()
         if self.sheetflow:
-            with _timed(timers, "sheetflow"):
+            with timed(timers, "sheetflow"):
                 summary.update(self.sheetflow.finish(self.status))
             summary["warnings"] += summary["sheetflow_warnings"]
         if self.blow_up:
@@ -527,96 +453,31 @@ class CoupledRun:
             summary["restart"] = instability_advice(self.out_dir, scene, True, self.ckpt)
         if self.comm is not None:
             summary["mpi"] = mpi_summary(sim.dem)
+        summary["thermo"] = self.thermo.summary() if self.thermo is not None else None
         parallel.on_root(self.comm, write_summary, self.out_dir / "summary.json", summary)
+        if self.sheetflow and "transport" in summary:
+            self._write_report(summary)
         return summary
 
+    def _write_report(self, summary: dict) -> None:
+        """report.md of a sheet-flow run (fesed.sheetflow.report, what ``fesed report`` writes), after
+        summary.json (which it reads); its name goes into summary.json's ``report``. A failure is a warning,
+        never a failed run. Rank 0 writes."""
+        from fesed.sheetflow.report import write_report
 
-    # ---- plots -----------------------------------------------------------------------------------------
-    def _plot(self, measurements: dict, weight: float) -> tuple[str | None, list[str]]:
-        """(file name, warnings): settling.png (one grain) or bed.png (several; ``weight``: the buoyant
-        weight per area [Pa], None: no bed plot); a plotting problem is a warning in the summary, never a
-        failed run. Rank 0 only under MPI (of replicated records)."""
-        from fesed.output import fluid_plots as plots
+        def write():
+            try:
+                return write_report(self.out_dir).name, None
+            except Exception as e:  # noqa: BLE001 - the report never fails a run
+                return None, f"report.md not written: {type(e).__name__}: {e}"
 
-        title = f"{self.scene.name}: coupled CFD-DEM, {self.sim.substeps} DEM sub-steps per fluid step"
-        h = self.history
-        try:
-            if "settling" in measurements:
-                s = measurements["settling"]
-                t_ode, w_ode = self._settling_ode(s["diameter_m"])
-                path = self.out_dir / SETTLING_PLOT
-                plots.plot_settling(h["t"], h["w"], path, w_terminal=s["drag_law_terminal_velocity_m_s"],
-                                    t_ode=t_ode, w_ode=w_ode, law=s["drag_law"], diameter=s["diameter_m"],
-                                    title=title)
-            elif weight is not None:  # several grains, a column, no sheet flow (it has its own plots)
-                path = self.out_dir / BED_PLOT
-                plots.plot_bed(self.profiles, h, path, weight=weight, title=title)
-            else:
-                return None, []
-        except Exception as e:  # noqa: BLE001 - a plot never fails a run
-            return None, [f"plot not written: {type(e).__name__}: {e}"]
-        return path.name, []
-
-    def _buoyant_weight(self) -> float:
-        """Buoyant weight of all grains per unit column area [Pa] (over all ranks' grains: collective)."""
-        sim = self.sim
-        d = 2.0 * np.asarray(sim.dem.radius)
-        g = float(np.linalg.norm(self.scene.body.gravity))
-        total = parallel.reduce(self.comm, float(np.sum((np.asarray(sim.rho_s) - sim.fluid.rho) * np.pi / 6.0
-                                                        * d**3)))
-        return float(total) * g / sim.fluid.area
-
-    def _settling_ode(self, d: float):
-        """(t, w) of m dw/dt = (rho_s - rho_f) V g - K(w) w from rest with the scene's drag law at eps_f = 1
-        (scipy LSODA, rtol 1e-10), over the run."""
-        from scipy.integrate import solve_ivp
-
-        from fesed.closures import drag_law
-
-        sim = self.sim
-        rho_f, mu = sim.fluid.rho, sim.fluid.mu
-        rho_s = float(np.asarray(sim.rho_s)[0])
-        g = float(np.linalg.norm(self.scene.body.gravity))
-        vol = np.pi / 6.0 * d**3
-        m, weight, law = rho_s * vol, (rho_s - rho_f) * vol * g, drag_law(self.scene.coupling.drag)
-        t_end = max(self.history["t"][-1], 1e-12)
-        t = np.linspace(0.0, t_end, 400)
-        sol = solve_ivp(lambda _, w: [(weight - law(d, abs(w[0]), 1.0, rho_f, mu) * w[0]) / m], (0.0, t_end),
-                        [0.0], t_eval=t, rtol=1e-10, atol=1e-14, method="LSODA")
-        return sol.t, sol.y[0]
+        with timed(summary["timers_s"], "report"):
+            name, problem = parallel.on_root(self.comm, write)
+        summary["report"] = name
+        if problem:
+            summary["warnings"].append(problem)
+        parallel.on_root(self.comm, write_summary, self.out_dir / "summary.json", summary)
 
 
-def format_coupled_summary(summary: dict) -> str:
-    """A few lines for the terminal."""
-    c = summary["coupling"]
-    lines = [
-        f"fesed: {summary['scene_name']}: {summary['status']}, t = {summary['time_reached']:.4g} s, "
-        f"{summary['coupling_steps']} coupling steps x {c['substeps']} DEM sub-steps, wall "
-        f"{summary['wall_time_s']:.1f} s",
-    ]
-    shares = summary["timing_shares"]
-    lines.append("  phases: " + ", ".join(f"{k[:-6]} {100 * v:.0f}%" for k, v in shares.items()))
-    m = summary["measurements"]
-    if "settling" in m:
-        s = m["settling"]
-        lines.append(
-            f"  terminal velocity {1e3 * s['terminal_velocity_m_s']:.4g} mm/s, {s['drag_law']} predicts "
-            f"{1e3 * s['drag_law_terminal_velocity_m_s']:.4g} mm/s ({100 * s['rel_error']:+.2f} %)"
-        )
-    if "bed" in m:
-        b = m["bed"]
-        lines.append(
-            f"  bed: mean eps_f (core) {b['mean_eps_f_core']:.4f}; pressure drop "
-            f"{b['pressure_drop_Pa']:.4g} Pa "
-            f"vs buoyant weight per area {b['buoyant_weight_per_area_Pa']:.4g} Pa (ratio "
-            f"{b['pressure_drop_over_weight']:.4f})"
-        )
-    if summary.get("checkpoints"):
-        from fesed.output.summary import format_checkpoints
-
-        lines.append(f"  {format_checkpoints(summary['checkpoints'])}")
-    lines.append(f"  output in {summary['out_dir']}")
-    return "\n".join(lines)
-
-
-__all__ = ["CoupledRun", "build_simulation", "coupling_config", "format_coupled_summary", "run_coupled_scene"]
+__all__ = ["CoupledRun", "build_simulation", "coupling_config", "format_coupled_summary",
+           "format_sheetflow_headline", "make_simulation", "run_coupled_scene"]

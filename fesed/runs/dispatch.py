@@ -15,9 +15,10 @@ from typing import Callable
 from fesed import parallel
 from fesed.runs.checkpoint import DEFAULT_KEEP
 from fesed.runs.control import RunIOError
-from fesed.runs.dem_only import OutputDirError, run_dem_scene
+from fesed.runs.dem_only import run_dem_scene
+from fesed.runs.lock import OutputDirError
+from fesed.runs.plan import plan_run
 from fesed.scene.dem_derived import derive
-from fesed.scene.fluid_config import fluid_config, fluid_dt
 from fesed.scene.fluid_derived import derive_fluid
 from fesed.scene.schema import SceneError
 
@@ -48,27 +49,30 @@ def check_outside_policy(scene) -> None:
 
 def run_scene(scene, out_dir: Path, *, progress: bool = True, checkpoint_every: float | None = None,
               checkpoint_keep: int = DEFAULT_KEEP, restart=None, say: Say | None = None,
-              warn: Say | None = None) -> dict:
+              warn: Say | None = None, thermo_every=None, thermo_echo: bool = False) -> dict:
     """Run the resolved ``scene`` into the claimed folder ``out_dir``; its summary (as in summary.json).
 
     ``say``: receives the start line (particles, steps, dt, output folder); ``warn``: each warning of the
     scene's derived values (e.g. a DEM step above t_c/50); both ignored when None. ``checkpoint_every``
     [s of simulated time], ``checkpoint_keep`` and ``restart`` (a checked checkpoint,
-    fesed.runs.checkpoint) as for ``fesed run``. Raises OutputDirError (folder not writable), RunIOError
-    (an output failed mid-run) and, for coupled scenes, RunFailed on any other exception of the run.
-    A blow-up or solver failure the run caught is not raised: the summary's ``status`` says so."""
+    fesed.runs.checkpoint) as for ``fesed run``. ``thermo_every``: thermo rows every N run steps of a DEM
+    or coupled run (fesed.runs.thermo; None: none, "auto": every 10 % of the run), echoed on stdout with
+    ``thermo_echo``. Raises OutputDirError (folder not writable), RunIOError (an output failed mid-run)
+    and, for coupled scenes, RunFailed on any other exception of the run. A blow-up or solver failure the
+    run caught is not raised: the summary's ``status`` says so."""
     say = say or (lambda text: None)
     warn = warn or (lambda text: None)
     ck = {"checkpoint_every": checkpoint_every, "checkpoint_keep": checkpoint_keep, "restart": restart}
+    thermo = {"thermo_every": thermo_every, "thermo_echo": thermo_echo}
     if scene.kind == "fluid":
         return _run_fluid(scene, out_dir, progress, ck, say, warn)
     if scene.kind == "coupled":
-        return _run_coupled(scene, out_dir, progress, ck, say, warn)
-    return _run_dem(scene, out_dir, progress, ck, say, warn)
+        return _run_coupled(scene, out_dir, progress, ck, thermo, say, warn)
+    return _run_dem(scene, out_dir, progress, ck, thermo, say, warn)
 
 
-def summary_text(summary: dict) -> str:
-    """The closing lines of a run (its kind's format_*_summary)."""
+def summary_text(summary: dict, verbose: bool = False) -> str:
+    """The closing lines of a run (its kind's format_*_summary; ``verbose`` adds the phase shares)."""
     if summary["kind"] == "fluid":
         from fesed.runs.fluid_only import format_fluid_summary
 
@@ -76,19 +80,19 @@ def summary_text(summary: dict) -> str:
     if summary["kind"] == "coupled":
         from fesed.runs.coupled import format_coupled_summary
 
-        return format_coupled_summary(summary)
+        return format_coupled_summary(summary, verbose=verbose)
     from fesed.output.summary import format_summary
 
-    return format_summary(summary)
+    return format_summary(summary, verbose=verbose)
 
 
-def _run_dem(scene, out_dir: Path, progress: bool, ck: dict, say: Say, warn: Say) -> dict:
+def _run_dem(scene, out_dir: Path, progress: bool, ck: dict, thermo: dict, say: Say, warn: Say) -> dict:
     derived = derive(scene)
     for warning in derived.warnings:
         warn(warning)
     say(f"fesed: {scene.name}: {derived.n_particles} particles, {derived.nsteps} steps of "
         f"dt = {scene.dem.dt:.4g} s = t_c/{1 / derived.dt_over_tc:.1f}, output in {out_dir}")
-    return run_dem_scene(scene, out_dir, progress=progress, **ck)
+    return run_dem_scene(scene, out_dir, plan=plan_run(scene), progress=progress, **ck, **thermo)
 
 
 def _run_fluid(scene, out_dir: Path, progress: bool, ck: dict, say: Say, warn: Say) -> dict:
@@ -101,19 +105,19 @@ def _run_fluid(scene, out_dir: Path, progress: bool, ck: dict, say: Say, warn: S
     return run_fluid_scene(scene, out_dir, progress=progress, **ck)
 
 
-def _run_coupled(scene, out_dir: Path, progress: bool, ck: dict, say: Say, warn: Say) -> dict:
+def _run_coupled(scene, out_dir: Path, progress: bool, ck: dict, thermo: dict, say: Say, warn: Say) -> dict:
     from fesed.runs.coupled import run_coupled_scene
 
+    plan = plan_run(scene)
     derived = derive(scene)
     for warning in derived.warnings:
         warn(warning)
-    c = scene.coupling
-    dt_f = fluid_dt(fluid_config(scene.fluid))
-    say(f"fesed: {scene.name}: coupled CFD-DEM ({scene.fluid.mode}), {derived.n_particles} particles, "
+    dt_f = plan.fluid.dt
+    say(f"fesed: {scene.name}: coupled CFD-DEM ({plan.fluid.mode}), {derived.n_particles} particles, "
         f"fluid dt = {dt_f:.4g} s with {round(dt_f / scene.dem.dt)} DEM sub-steps of {scene.dem.dt:.4g} s "
-        f"(t_c/{1 / derived.dt_over_tc:.1f}), drag {c.drag}, output in {out_dir}")
+        f"(t_c/{1 / derived.dt_over_tc:.1f}), drag {scene.coupling.drag}, output in {out_dir}")
     try:
-        return run_coupled_scene(scene, out_dir, progress=progress, **ck)
+        return run_coupled_scene(scene, out_dir, plan=plan, derived=derived, progress=progress, **ck, **thermo)
     except (OutputDirError, RunIOError):
         raise
     except Exception as e:  # the fluid solver or the coupling failed; summary.json records it

@@ -176,16 +176,22 @@ def dem_plan(scene: Scene) -> DemPlan:
 
 
 def coupling_config(scene: Scene):
-    """The ``fesed.coupling.loop.CouplingConfig`` of a coupled scene: its ``FluidForceConfig`` from
-    ``[coupling]`` (drag law and ``drag_params``, lift and ``lift_coefficient``, pressure gradient,
-    buoyancy, added mass and ``added_mass_coefficient``, lubrication and its gaps) with ``body.gravity``;
-    the averaging filter; the threads; implicit drag; the turbulent dispersion; the outside policy."""
+    """The ``fesed.coupling.loop.CouplingConfig`` of a coupled scene (:func:`coupling_config_of` its
+    ``[coupling]`` table and ``body.gravity``)."""
+    return coupling_config_of(scene.coupling, scene.body.gravity)
+
+
+def coupling_config_of(c, gravity):
+    """The ``fesed.coupling.loop.CouplingConfig`` of a ``[coupling]`` table ``c``: its ``FluidForceConfig``
+    (drag law and ``drag_params``, lift and ``lift_coefficient``, pressure gradient, buoyancy, added mass
+    and ``added_mass_coefficient``, lubrication and its gaps, the registered grain forces) with
+    ``gravity`` [m/s^2]; the averaging filter; the threads; implicit drag; the turbulent dispersion; the
+    outside policy."""
     from fesed.closures import FluidForceConfig
     from fesed.closures.dispersion import TurbulentDispersion
     from fesed.coupling.averaging import AveragingParams
     from fesed.coupling.loop import CouplingConfig
 
-    c = scene.coupling
     forces = FluidForceConfig(
         drag=None if c.drag == "none" else c.drag,
         drag_params=dict(c.drag_params),
@@ -193,7 +199,7 @@ def coupling_config(scene: Scene):
         lift_coefficient=c.lift_coefficient,
         pressure_gradient=c.pressure_gradient,
         buoyancy=c.buoyancy,
-        gravity=tuple(scene.body.gravity),
+        gravity=tuple(gravity),
         added_mass=c.added_mass,
         added_mass_coefficient=c.added_mass_coefficient,
         lubrication=c.lubrication,

@@ -30,12 +30,13 @@ try:
 except _metadata.PackageNotFoundError:  # a source tree that is not installed
     __version__ = "0.1.0"
 
-__all__ = ["RunFolderError", "RunResult", "Scene", "SceneError", "__version__", "load_scene", "read_run",
-           "run"]
+__all__ = ["RunFolderError", "RunResult", "Scene", "SceneError", "__version__", "load_plugin", "load_scene",
+           "read_run", "run"]
 
 _TABLES, _RESULTS = "fesed.scene.tables", "fesed.results"
 _LAZY = {"Scene": _TABLES, "SceneError": _TABLES, "load_scene": _TABLES, "run": "fesed.api",
-         "read_run": _RESULTS, "RunResult": _RESULTS, "RunFolderError": _RESULTS}
+         "read_run": _RESULTS, "RunResult": _RESULTS, "RunFolderError": _RESULTS,
+         "load_plugin": "fesed.plugins"}
 
 
 def __getattr__(name: str):

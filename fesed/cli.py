@@ -1,9 +1,9 @@
 """The ``fesed`` command: run, check and list scenes.
 
     fesed run [SCENE] [--out DIR] [--overwrite] [--set key=value ...] [--checkpoint-every T]
-              [--checkpoint-keep N] [--thermo N] [-q | -v] [PETSc options ...]
+              [--checkpoint-keep N] [--thermo N] [-q | -v] [--plugin FILE ...] [PETSc options ...]
     fesed run --restart DIR [--set run.t_end=...] [--checkpoint-every T] [--checkpoint-keep N]
-    fesed check SCENE [--set key=value ...]
+    fesed check SCENE [--set key=value ...] [--plugin FILE ...]
     fesed scenes
     fesed schema
     fesed report RUN_DIR
@@ -35,8 +35,9 @@ import os
 import sys
 
 from fesed import __version__, parallel
+from fesed.plugins import PluginError, load_plugin
 from fesed.output.summary import format_check
-from fesed.runs.command import (DEFAULT_SCENE, EXIT_INTERRUPTED, EXIT_OK, QUIET, VERBOSE, NORMAL,
+from fesed.runs.command import (DEFAULT_SCENE, EXIT_INTERRUPTED, EXIT_INVALID, EXIT_OK, QUIET, VERBOSE, NORMAL,
                                 checkpoint_interval, cmd_run, print_error)
 from fesed.runs.checkpoint import DEFAULT_KEEP
 from fesed.runs.control import abort_all
@@ -178,11 +179,18 @@ def build_parser() -> argparse.ArgumentParser:
         "DIR/scene.toml; --set may change "
         "run.t_end, the time steps and output switches, not the physics)",
     )
+    run.add_argument(
+        "--plugin", metavar="FILE", action="append", default=[],
+        help="a Python file (or importable module) loaded before the scene is read, which registers drag "
+        "laws, grain forces, momentum terms or closures that the scene names (fesed.plugins); repeatable",
+    )
     run.set_defaults(func=cmd_run)
 
     check = sub.add_parser("check", help="validate a scene and print its resolved essentials")
     check.add_argument("scene", help="built-in name or .toml path")
     check.add_argument("--set", **overrides)
+    check.add_argument("--plugin", metavar="FILE", action="append", default=[],
+                       help="a Python file (or module) loaded before the scene is read (as for run)")
     check.set_defaults(func=cmd_check)
 
     sub.add_parser("scenes", help="list the built-in scenes").set_defaults(func=cmd_scenes)
@@ -235,6 +243,12 @@ def main(argv: list[str] | None = None) -> int:
 def _main(args: argparse.Namespace) -> int:
     comm = _mpi_setup()
     try:
+        for spec in getattr(args, "plugin", None) or ():  # before the scene is read: its names validate
+            try:
+                load_plugin(spec)
+            except PluginError as e:
+                print(f"fesed: error: {e}", file=sys.stderr)
+                return EXIT_INVALID
         return args.func(args)
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED

@@ -24,7 +24,7 @@ in ``plot`` (null when none; a plotting failure is a warning, never a failed run
 Sheet flow (a scene with ``[particles.bed]``, :mod:`fesed.sheetflow.run`): the settled bed is built or
 loaded from its cache before the simulation (timer ``bed``) and becomes the DEM's particles (frozen grains
 included); with the wave forcing and ``[sheetflow]`` the ``SheetFlowRecorder`` of
-:mod:`fesed.sheetflow.output` is called after every coupling step. ``summary.json`` then adds ``bed``,
+:mod:`fesed.sheetflow.recorder` is called after every coupling step. ``summary.json`` then adds ``bed``,
 ``grains`` (conservation and top-layer velocity checks), ``sheetflow_history`` (per chunk: top-layer mean x
 velocity, column top velocity and eq. 12) and the recorder's ``transport``, ``sheetflow`` and ``plots``;
 the fluidized-bed measurement and ``bed.png`` are left out. ``run.t_end`` is an absolute time (a column

@@ -75,6 +75,8 @@ def channel_reference(scene: Scene, derived: FluidDerived, profiles: dict, run) 
         (cfg.nu, cfg.rho, cfg.H) if derived.mode == "column" else (cfg.fluid.nu, cfg.fluid.rho, cfg.height)
     )
     u_tau = math.sqrt(height * abs(f.dpdx) / rho)
+    if u_tau == 0.0:  # dpdx = 0 (e.g. a flow driven by a user's momentum term only): no wall units
+        return {}
     ux = np.asarray(profiles["ux"])
     if not len(ux):
         return {}

@@ -12,7 +12,7 @@ Columns (``thermo.csv`` in the run folder, the same on the terminal when the CLI
                      limit is 0.1)
 ``contacts``         touching grain pairs (``dem.contacts()``; wall contacts not counted)
 ``q_m2_s``           sheet flow only: the latest sample of the transport rate q(t) of eq. 14 [m^2/s]
-                     (fesed.sheetflow.output, ``transport.csv``'s ``q_fluid_m2_s``); NaN before the first
+                     (fesed.sheetflow.recorder, ``transport.csv``'s ``q_fluid_m2_s``); NaN before the first
 ===================  =====================================================================================
 
 Rows are written at step 0 (or the step a restart goes on from), at every multiple of N and at the last

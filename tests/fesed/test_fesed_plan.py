@@ -11,7 +11,8 @@ import pytest
 
 from fesed.runs.dem_build import initial_particles, make_dem
 from fesed.runs.plan import plan_run, run_step
-from fesed.scene.tables import builtin_scenes, load_scene
+from fesed.scene.sources import builtin_scenes
+from fesed.scene.tables import load_scene
 from fesed.sheetflow.bed import spec_from_scene
 
 

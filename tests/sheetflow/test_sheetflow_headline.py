@@ -1,6 +1,6 @@
 """A sheet-flow run ends with its headline (issue 19 item 6): the transport peak and its phase, the net rate
 over the whole periods after spin-up, the path of report.md, which the run writes itself; and its thermo
-rows carry q. Checked against the run's own transport.csv, recomputed here (fesed.sheetflow.output's
+rows carry q. Checked against the run's own transport.csv, recomputed here (fesed.sheetflow.analysis's
 period averages and phase folding), and against the report `fesed report` writes.
 
 The mini scene on a quarter of its area with a short, weak wave (T = 0.05 s, one whole period, no spin-up,
@@ -16,7 +16,7 @@ import pytest
 
 from fesed.cli import main
 from fesed.runs.thermo import SHEETFLOW_COLUMNS, read_thermo
-from fesed.sheetflow.output import net_transport, peak_and_trough
+from fesed.sheetflow.analysis import net_transport, peak_and_trough
 
 SMALL_AREA = "domain.hi=[0.004780460228890102, 0.075, 0.00276]"
 T = 0.05

@@ -9,7 +9,7 @@ import numpy as np
 
 from fesed.runs.dem_build import make_dem
 from fesed.runs.plan import CouplingPart, RunPlan, plan_run
-from fesed.scene.plan import coupling_config_of
+from fesed.scene.coupling_config import coupling_config_of
 from fesed.scene.tables import Scene
 
 FORCE_OUTPUT = ("drag", "lift", "pressure", "buoyancy", "added_mass")
@@ -25,7 +25,7 @@ def fluid_force_point_data(n: int, forces: dict) -> dict:
 
 def coupling_config(part: CouplingPart):
     """The ``fesed.coupling.loop.CouplingConfig`` of a coupled run's coupling part (one rule for every
-    scene key: fesed.scene.plan.coupling_config_of)."""
+    scene key: fesed.scene.coupling_config.coupling_config_of)."""
     return coupling_config_of(part.table, part.gravity)
 
 

@@ -9,17 +9,18 @@
   ``coupling_checks``, ``sheetflow_checks``, ``threads``, ``work``);
 - derived values: ``dem_derived``, ``fluid_config`` (the solver's configuration), ``fluid_derived``,
   ``active_terms``;
-- ``plan``: :func:`resolve` turns a scene into a :class:`ScenePlan`, the typed configuration of each part of
-  a run (DEM, fluid, coupling, sheet flow, output).
+- ``coupling_config``: the coupling's configuration from ``[coupling]``.
+
+A run resolves its scene once, at the top, into one typed part per module below it
+(:func:`fesed.runs.plan.plan_run`: DEM, fluid, coupling, sheet flow, output).
 
 The names below load their module on first use, so that importing a light submodule
 (``fesed.scene.schema``) stays light.
 """
 
-__all__ = ["Scene", "ScenePlan", "SceneError", "load_scene", "resolve"]
+__all__ = ["Scene", "SceneError", "load_scene"]
 
-_WHERE = {"Scene": "tables", "SceneError": "schema", "load_scene": "tables", "ScenePlan": "plan",
-          "resolve": "plan"}
+_WHERE = {"Scene": "tables", "SceneError": "schema", "load_scene": "tables"}
 
 
 def __getattr__(name: str):

@@ -1,7 +1,7 @@
 """The coupling table of a scene, ``[coupling]``: which fluid forces act on the grains (and their closure
 coefficients), the averaging filter, the inflow and the coupling kernels' threads; it becomes
 ``fesed.coupling.loop.CouplingConfig`` with its ``fesed.closures.FluidForceConfig``
-(:func:`fesed.scene.plan.coupling_config`)."""
+(:func:`fesed.scene.coupling_config.coupling_config`)."""
 
 from __future__ import annotations
 

@@ -16,7 +16,7 @@ none of the DEM tables) or coupled (both, with an optional ``[coupling]``; run b
 The tables are declared by area: :mod:`fesed.scene.run_tables` (run, measure, output),
 :mod:`fesed.scene.dem_tables`, :mod:`fesed.scene.fluid_tables` (mirroring the solvers' dataclasses),
 :mod:`fesed.scene.coupling_tables` and :mod:`fesed.scene.sheetflow_tables`; this module holds the root
-table :class:`Scene` and its validating constructors. :func:`fesed.scene.plan.resolve` turns a scene into
+table :class:`Scene` and its validating constructors. :func:`fesed.runs.plan.plan_run` turns a scene into
 the typed configuration of each part of a run.
 
 Imports go one way: this module imports the tables, the checks and the defaults; none of those imports
@@ -38,7 +38,7 @@ Adding a table, e.g. ``[sediment]``:
    :func:`fesed.scene.defaults.resolve_defaults`.
 4. Checks that involve several tables: a ``check_sediment(scene)`` in a checks module of its area, called
    from :func:`fesed.scene.checks.check_scene`; the part's typed configuration in
-   :func:`fesed.scene.plan.resolve`.
+   :func:`fesed.runs.plan.plan_run`.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ pytest.importorskip("dolfinx")  # coupling_config builds fesed.coupling.loop.Cou
 
 from fesed.closures import FluidForceConfig  # noqa: E402
 from fesed.scene.coupling_tables import Coupling  # noqa: E402
-from fesed.scene.plan import coupling_config  # noqa: E402
+from fesed.scene.coupling_config import coupling_config  # noqa: E402
 from fesed.scene.sources import builtin_scenes  # noqa: E402
 from fesed.scene.tables import SceneError, load_scene  # noqa: E402
 

@@ -29,7 +29,7 @@ __all__ = ["read_run", "run"]
 
 def run(scene, out: str | Path | None = None, overrides: Iterable[str] = (), *, overwrite: bool = False,
         progress: bool = False, checkpoint_every: float | None = None, checkpoint_keep: int | None = None,
-        verbose: bool = False) -> RunResult:
+        verbose: bool = False, thermo: int | str | None = "auto") -> RunResult:
     """Run ``scene`` and return its result.
 
     ``scene``: a built-in scene name (``fesed scenes``), a path to a .toml file, or a
@@ -38,20 +38,21 @@ def run(scene, out: str | Path | None = None, overrides: Iterable[str] = (), *, 
     ``"dotted.key=value"`` strings as for ``--set`` (the value a TOML literal), validated with the scene.
     ``checkpoint_every`` [s of simulated time] and ``checkpoint_keep`` as ``--checkpoint-every`` and
     ``--checkpoint-keep``. ``progress``: the progress bar on stderr. ``verbose``: print what ``fesed run``
-    prints (active terms, start line, closing summary); the scene's warnings are Python warnings
-    (UserWarning) either way.
+    prints (active terms, start line, thermo rows, closing summary); the scene's warnings are Python
+    warnings (UserWarning) either way. ``thermo``: ``thermo.csv`` rows every N steps of a DEM or coupled
+    run, as ``--thermo N`` ("auto": every 10 % of the run, as ``fesed run``; None or 0: none).
     """
     from fesed import parallel
-    from fesed.runs.command import checkpoint_interval, checkpoint_keep
+    from fesed.runs import command
     from fesed.runs.out_dir import claim_out_dir
     from fesed.output.summary import jsonable
     from fesed.runs.dispatch import check_outside_policy, run_scene, summary_text
     from fesed.scene.active_terms import active_terms, format_active_terms
 
     scene = _resolve(scene, overrides)
-    every = checkpoint_interval(None if checkpoint_every is None else repr(float(checkpoint_every)),
+    every = command.checkpoint_interval(None if checkpoint_every is None else repr(float(checkpoint_every)),
                                     scene)
-    keep = checkpoint_keep(None if checkpoint_keep is None else str(checkpoint_keep), every)
+    keep = command.checkpoint_keep(None if checkpoint_keep is None else str(checkpoint_keep), every)
     check_outside_policy(scene)
     say = print if verbose else None
     held = {}
@@ -66,7 +67,8 @@ def run(scene, out: str | Path | None = None, overrides: Iterable[str] = (), *, 
             if verbose:
                 print("fesed: " + format_active_terms(active_terms(scene)), flush=True)
             summary = run_scene(scene, Path(out_dir), progress=progress, checkpoint_every=every,
-                                checkpoint_keep=keep, say=say, warn=_warn)
+                                checkpoint_keep=keep, say=say, warn=_warn,
+                                thermo_every=thermo or None, thermo_echo=verbose)
         finally:
             if "lock" in held:
                 held["lock"].release()

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from fesed.cli import main, parse_args
-from fesed.runs import command
+from fesed.runs import command, dispatch
 from fesed.runs.petsc_options import split_petsc_args
 from fesed.runs.thermo import COLUMNS, grain_values, read_thermo
 
@@ -120,13 +120,13 @@ def test_petsc_options_are_in_the_database_during_the_run_and_gone_after(tmp_pat
     from petsc4py import PETSc
 
     seen = {}
-    real = command.run_dem_scene
+    real = dispatch.run_dem_scene
 
     def spy(*args, **kwargs):
         seen.update(PETSc.Options().getAll())
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(command, "run_dem_scene", spy)
+    monkeypatch.setattr(dispatch, "run_dem_scene", spy)
     assert main(["run", TWO, "--out", str(tmp_path / "o"), "--no-progress", "-fesed_pressure_ksp_type", "cg",
                  "-fesed_test_flag"]) == 0
     assert seen["fesed_pressure_ksp_type"] == "cg" and "fesed_test_flag" in seen

@@ -55,27 +55,16 @@ def format_options(options: dict[str, str | None]) -> str:
 
 @contextmanager
 def petsc_options(options: dict[str, str | None]):
-    """While inside: ``options`` in PETSc's options database (over what was there); restored afterwards.
-    Imports petsc4py (which starts PETSc, reading ``PETSC_OPTIONS``) only when there are options."""
+    """While inside: ``options`` in PETSc's options database (over what was there); restored afterwards
+    (fesed.fluid.linear.options_in_database with no prefix). Imports petsc4py (which starts PETSc, reading
+    ``PETSC_OPTIONS``) only when there are options."""
     if not options:
         yield
         return
-    from petsc4py import PETSc
+    from fesed.fluid.linear import options_in_database
 
-    db = PETSc.Options()
-    before = {k: db.getString(k) if db.hasName(k) else _ABSENT for k in options}
-    for k, v in options.items():
-        db[k] = v
-    try:
+    with options_in_database("", options):
         yield
-    finally:
-        for k, old in before.items():
-            if old is _ABSENT:
-                db.delValue(k)
-            else:
-                db[k] = old
 
-
-_ABSENT = object()
 
 __all__ = ["format_options", "is_petsc_option", "petsc_options", "split_petsc_args"]

@@ -1,5 +1,5 @@
-"""fesed.dem: soft-sphere DEM engine in Numba (linear spring-dashpot with tangential history, Coulomb
-friction, rotation, plane walls, periodic ghosts, Verlet lists). Knows nothing of DOLFINx."""
+"""fesed.dem: soft-sphere DEM engine in Numba (linear spring-dashpot or Hertz-Mindlin with tangential
+history, Coulomb friction, rotation, plane walls, periodic ghosts, Verlet lists). Knows nothing of DOLFINx."""
 if __name__ != "fesed.dem":
     # Numba's on-disk cache records the module name; kernels cached under another name break fesed.dem.
     raise ImportError(f"import the DEM engine as fesed.dem, not as {__name__!r}")

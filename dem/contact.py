@@ -10,6 +10,11 @@ so m_eff is the mass of the mobile partner.
 The history xi is rotated into the current contact plane each step, keeping its length, so the spring
 follows the pair as it rolls; when Coulomb's limit is hit it is shortened to the length that the
 limit force corresponds to.
+
+Hertz-Mindlin (law HERTZ, LAMMPS gran/hertz/history; hertz.py) is the same law with its coefficients
+scaled contact by contact by a = sqrt(R* delta): k_n a, k_t a (k_n = 4/3 E*, k_t = 8 G*) and the
+dashpot a m_eff gamma_n; the kernels take the law as an integer (params.LINEAR, HERTZ) and branch once per
+block of contacts, so the linear law runs the same instructions as before.
 """
 from __future__ import annotations
 
@@ -17,6 +22,8 @@ import math
 
 import numba
 import numpy as np
+
+from .params import HERTZ
 
 NB = dict(cache=True, nogil=True)
 # Fast-math without the no-NaN/no-Inf assumptions, so that a blow-up still propagates as NaN to the
@@ -137,9 +144,45 @@ def _block_law_normal(S, kn):
 
 
 @numba.njit(**FAST)
+def _block_law_hertz(S, kn, kt, ratio_t, mu, dt, tangential):
+    """The Hertz-Mindlin law over the block: spring_dashpot with k_n a, k_t a and the dashpot
+    S[_GAMMA] a (S[_GAMMA]: m_eff gamma_n [kg/(m s)]), a = sqrt(R* delta) (LAMMPS's polyhertz)."""
+    for q in range(BLOCK):
+        d0 = S[_DX + q]
+        d1 = S[_DY + q]
+        d2 = S[_DZ + q]
+        r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        ri = S[_RI + q]
+        rj = S[_RJ + q]
+        rsum = S[_RSUM + q]
+        overlap = rsum - r
+        a = math.sqrt(overlap * ri * rj / rsum)
+        kt_a = kt * a
+        kt_inv = 1.0 / kt_a if kt_a > 0.0 else 0.0
+        fx, fy, fz, tx, ty, tz, s0, s1, s2 = spring_dashpot(
+            d0, d1, d2, r, overlap, S[_VX + q], S[_VY + q], S[_VZ + q], S[_WX + q], S[_WY + q], S[_WZ + q],
+            S[_GAMMA + q] * a, kn * a, kt_a, kt_inv, ratio_t, mu, dt, S[_SX + q], S[_SY + q], S[_SZ + q],
+            tangential)
+        S[_FX + q] = fx
+        S[_FY + q] = fy
+        S[_FZ + q] = fz
+        if tangential:
+            S[_TIX + q] = -ri * tx
+            S[_TIY + q] = -ri * ty
+            S[_TIZ + q] = -ri * tz
+            S[_TJX + q] = -rj * tx
+            S[_TJY + q] = -rj * ty
+            S[_TJZ + q] = -rj * tz
+            S[_SX + q] = s0
+            S[_SY + q] = s1
+            S[_SZ + q] = s2
+
+
+@numba.njit(**FAST)
 def _block_forces(S, P, m, n, x, v, omega, radius, inv_mass, rowi, nbr, shear, kn, kt, kt_inv, ratio_t, mu,
-                  dt, c_damp, gamma_pair, gamma_frozen, inv_mass_mono, tangential, f, tq):
-    """The contact forces of the m (<= BLOCK) list entries P[2 BLOCK:2 BLOCK + m] added into f, tq."""
+                  dt, c_damp, gamma_pair, gamma_frozen, inv_mass_mono, tangential, law, f, tq):
+    """The contact forces of the m (<= BLOCK) list entries P[2 BLOCK:2 BLOCK + m] added into f, tq
+    (law HERTZ: c_damp is hertz.py's c_h and inv_mass_mono must be None)."""
     for q in range(m):
         k = P[2 * BLOCK + q]
         i = np.uint64(rowi[k])  # unsigned indices: no negative-index wraparound code
@@ -173,13 +216,20 @@ def _block_forces(S, P, m, n, x, v, omega, radius, inv_mass, rowi, nbr, shear, k
     for c in range(_GATHERED):
         for q in range(m, BLOCK):
             S[c * BLOCK + q] = S[c * BLOCK]
-    if inv_mass_mono is None:
+    if law == HERTZ:
+        # m_eff gamma_n = c_h (m_eff^2 / R*)^(1/5), S[_GAMMA] holding 1 / m_eff (hertz.pair_damping)
         for q in range(BLOCK):
-            S[_GAMMA + q] = c_damp / math.sqrt(S[_GAMMA + q])
-    if tangential:
-        _block_law_tangential(S, kn, kt, kt_inv, ratio_t, mu, dt)
+            inv_m = S[_GAMMA + q]
+            S[_GAMMA + q] = c_damp * (S[_RSUM + q] / (inv_m * inv_m * S[_RI + q] * S[_RJ + q])) ** 0.2
+        _block_law_hertz(S, kn, kt, ratio_t, mu, dt, tangential)
     else:
-        _block_law_normal(S, kn)
+        if inv_mass_mono is None:
+            for q in range(BLOCK):
+                S[_GAMMA + q] = c_damp / math.sqrt(S[_GAMMA + q])
+        if tangential:
+            _block_law_tangential(S, kn, kt, kt_inv, ratio_t, mu, dt)
+        else:
+            _block_law_normal(S, kn)
     nu = np.uint64(n)
     for q in range(m):
         i = P[q]
@@ -207,7 +257,7 @@ def _block_forces(S, P, m, n, x, v, omega, radius, inv_mass, rowi, nbr, shear, k
 
 @numba.njit(**FAST)
 def pair_forces_rows(row0, row1, n, x, v, omega, radius, inv_mass, frozen, start, nbr, rowi, shear,
-                     kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, f, tq):
+                     kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, law, f, tq):
     """Add the contact forces of list rows row0..row1-1 into f, tq (owned rows only, newton on for
     owned pairs). Entries out of contact get their history cleared.
 
@@ -215,10 +265,12 @@ def pair_forces_rows(row0, row1, n, x, v, omega, radius, inv_mass, frozen, start
     entries (a loop per row of ~5 entries mispredicts its exit at nearly every row).
     inv_mass_mono: None, or the inverse mass [1/kg] shared by every mobile grain; then the dashpot of a
     pair takes one of two precomputed values instead of a division and a square root per contact (None
-    compiles a separate specialisation in which the other branch is pruned)."""
+    compiles a separate specialisation in which the other branch is pruned).
+    law: params.LINEAR (kn, kt [N/m], zeta the damping ratio) or HERTZ (kn = 4/3 E*, kt = 8 G* [Pa], zeta
+    the damping prefactor c_h of hertz.py; inv_mass_mono None)."""
     S = np.empty(NFIELD * BLOCK)
     P = np.empty(3 * BLOCK, np.uint64)
-    c_damp = 2.0 * zeta * math.sqrt(kn)
+    c_damp = zeta if law == HERTZ else 2.0 * zeta * math.sqrt(kn)
     gamma_pair = 0.0
     gamma_frozen = 0.0
     if inv_mass_mono is not None:
@@ -232,7 +284,8 @@ def pair_forces_rows(row0, row1, n, x, v, omega, radius, inv_mass, frozen, start
         k, m = collect_touching(k, k1, x, radius, rowi, nbr, shear, tangential, P)
         if m > 0:
             _block_forces(S, P, m, n, x, v, omega, radius, inv_mass, rowi, nbr, shear, kn, kt, kt_inv,
-                          ratio_t, mu, dt, c_damp, gamma_pair, gamma_frozen, inv_mass_mono, tangential, f, tq)
+                          ratio_t, mu, dt, c_damp, gamma_pair, gamma_frozen, inv_mass_mono, tangential, law, f,
+                          tq)
 
 
 @numba.njit(**FAST)
@@ -261,9 +314,9 @@ def collect_touching(k, k1, x, radius, rowi, nbr, shear, tangential, P):
 
 @numba.njit(**FAST)
 def block_forces(S, P, m, n, x, v, omega, radius, inv_mass, rowi, nbr, shear, kn, kt, zeta, ratio_t, mu, dt,
-                 inv_mass_mono, tangential, f, tq):
+                 inv_mass_mono, tangential, law, f, tq):
     """_block_forces with the dashpot constants derived here (as pair_forces_rows does once per call)."""
-    c_damp = 2.0 * zeta * math.sqrt(kn)
+    c_damp = zeta if law == HERTZ else 2.0 * zeta * math.sqrt(kn)
     gamma_pair = 0.0
     gamma_frozen = 0.0
     if inv_mass_mono is not None:
@@ -271,26 +324,26 @@ def block_forces(S, P, m, n, x, v, omega, radius, inv_mass, rowi, nbr, shear, kn
         gamma_frozen = c_damp * math.sqrt(1.0 / inv_mass_mono)
     kt_inv = 1.0 / kt if kt > 0.0 else 0.0
     _block_forces(S, P, m, n, x, v, omega, radius, inv_mass, rowi, nbr, shear, kn, kt, kt_inv, ratio_t, mu,
-                  dt, c_damp, gamma_pair, gamma_frozen, inv_mass_mono, tangential, f, tq)
+                  dt, c_damp, gamma_pair, gamma_frozen, inv_mass_mono, tangential, law, f, tq)
 
 
 @numba.njit(parallel=True, **FAST)
 def pair_forces_threaded(bounds, n, x, v, omega, radius, inv_mass, frozen, start, nbr, rowi, shear,
-                         kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, f, tq, fbuf, tbuf):
+                         kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, law, f, tq, fbuf, tbuf):
     """pair_forces_rows over chunks of rows, one chunk per thread, each into its own buffer
     (owned partners in another chunk would otherwise be written by two threads). Chunk 0 adds into f,
     tq directly; chunk c > 0 into fbuf[c - 1], tbuf[c - 1], summed afterwards by reduce_buffers."""
     for c in numba.prange(bounds.shape[0] - 1):
         if c == 0:
             pair_forces_rows(bounds[0], bounds[1], n, x, v, omega, radius, inv_mass, frozen, start, nbr, rowi,
-                             shear, kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, f, tq)
+                             shear, kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, law, f, tq)
         else:
             fb = fbuf[c - 1]
             tb = tbuf[c - 1]
             fb[:] = 0.0
             tb[:] = 0.0
             pair_forces_rows(bounds[c], bounds[c + 1], n, x, v, omega, radius, inv_mass, frozen, start, nbr,
-                             rowi, shear, kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, fb, tb)
+                             rowi, shear, kn, kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, law, fb, tb)
 
 
 @numba.njit(**NB)
@@ -324,8 +377,9 @@ def wall_candidates(n, x, radius, frozen, wall_point, wall_normal, skin):
 
 @numba.njit(inline="always", **FAST)
 def _wall_contact(i, w, x, v, omega, radius, inv_mass, wall_point, wall_normal, hist, kn, kt, kt_inv, zeta,
-                  ratio_t, mu, dt, tangential, f, tq):
-    """The contact of particle i with wall w added to f, tq (its history hist = wall_shear[w] updated)."""
+                  ratio_t, mu, dt, tangential, law, f, tq):
+    """The contact of particle i with wall w added to f, tq (its history hist = wall_shear[w] updated).
+    law HERTZ: R* = r_i and m_eff = m_i (LAMMPS fix wall/gran hertz/history); kt_inv is unused there."""
     q0 = wall_normal[w, 0]
     q1 = wall_normal[w, 1]
     q2 = wall_normal[w, 2]
@@ -337,7 +391,18 @@ def _wall_contact(i, w, x, v, omega, radius, inv_mass, wall_point, wall_normal, 
             hist[i, 1] = 0.0
             hist[i, 2] = 0.0
         return
-    gamma_n = 2.0 * zeta * math.sqrt(kn / inv_mass[i])
+    if law == HERTZ:
+        a = math.sqrt((ri - h) * ri)
+        m_i = 1.0 / inv_mass[i]
+        gamma_n = zeta * (m_i * m_i / ri) ** 0.2 * a
+        kn_c = kn * a
+        kt_c = kt * a
+        kt_inv_c = 1.0 / kt_c if kt_c > 0.0 else 0.0
+    else:
+        gamma_n = 2.0 * zeta * math.sqrt(kn / inv_mass[i])
+        kn_c = kn
+        kt_c = kt
+        kt_inv_c = kt_inv
     s0 = s1 = s2 = 0.0
     if tangential:
         s0 = hist[i, 0]
@@ -346,7 +411,7 @@ def _wall_contact(i, w, x, v, omega, radius, inv_mass, wall_point, wall_normal, 
     fx, fy, fz, tx, ty, tz, s0, s1, s2 = spring_dashpot(
         h * q0, h * q1, h * q2, h, ri - h, v[i, 0], v[i, 1], v[i, 2],
         ri * omega[i, 0], ri * omega[i, 1], ri * omega[i, 2], gamma_n,
-        kn, kt, kt_inv, ratio_t, mu, dt, s0, s1, s2, tangential)
+        kn_c, kt_c, kt_inv_c, ratio_t, mu, dt, s0, s1, s2, tangential)
     if tangential:
         hist[i, 0] = s0
         hist[i, 1] = s1
@@ -361,19 +426,19 @@ def _wall_contact(i, w, x, v, omega, radius, inv_mass, wall_point, wall_normal, 
 
 @numba.njit(**FAST)
 def wall_forces(x, v, omega, radius, inv_mass, wall_point, wall_normal, wall_start, wall_items, wall_shear,
-                kn, kt, zeta, ratio_t, mu, dt, tangential, f, tq):
+                kn, kt, zeta, ratio_t, mu, dt, tangential, law, f, tq):
     """Particle-plane contacts with the same law; the wall is fixed and infinitely heavy."""
     kt_inv = 1.0 / kt if kt > 0.0 else 0.0
     for w in range(wall_point.shape[0]):
         hist = wall_shear[w]
         for p in range(wall_start[w], wall_start[w + 1]):
             _wall_contact(wall_items[p], w, x, v, omega, radius, inv_mass, wall_point, wall_normal, hist, kn, kt,
-                          kt_inv, zeta, ratio_t, mu, dt, tangential, f, tq)
+                          kt_inv, zeta, ratio_t, mu, dt, tangential, law, f, tq)
 
 
 @numba.njit(**FAST)
 def wall_forces_upto(row1, ptr, x, v, omega, radius, inv_mass, wall_point, wall_normal, wall_start, wall_items,
-                     wall_shear, kn, kt, zeta, ratio_t, mu, dt, tangential, f, tq):
+                     wall_shear, kn, kt, zeta, ratio_t, mu, dt, tangential, law, f, tq):
     """wall_forces of the candidates in rows below row1 not yet done (ptr[w]: the next candidate of wall
     w, advanced): the fused step adds a grain's wall forces once its pair forces are complete."""
     kt_inv = 1.0 / kt if kt > 0.0 else 0.0
@@ -382,7 +447,7 @@ def wall_forces_upto(row1, ptr, x, v, omega, radius, inv_mass, wall_point, wall_
         p = ptr[w]
         while p < wall_start[w + 1] and wall_items[p] < row1:
             _wall_contact(wall_items[p], w, x, v, omega, radius, inv_mass, wall_point, wall_normal, hist, kn, kt,
-                          kt_inv, zeta, ratio_t, mu, dt, tangential, f, tq)
+                          kt_inv, zeta, ratio_t, mu, dt, tangential, law, f, tq)
             p += 1
         ptr[w] = p
 
@@ -405,8 +470,9 @@ def body_forces(n, inv_mass, frozen, gravity, f_ext, t_ext, has_ext, f, tq):
 
 
 @numba.njit(**NB)
-def contact_list(n, x, v, radius, inv_mass, frozen, ids, src, start, nbr, kn, zeta):
-    """Touching pairs of a half list: ids (i, j), normal force on i [N] (3,), overlap [m].
+def contact_list(n, x, v, radius, inv_mass, frozen, ids, src, start, nbr, kn, zeta, law):
+    """Touching pairs of a half list: ids (i, j), normal force on i [N] (3,), overlap [m] (kn, zeta, law as
+    pair_forces_rows takes them).
 
     Each pair is reported once: owned-ghost pairs (listed on both sides) only from the side with the
     smaller id."""
@@ -446,7 +512,12 @@ def contact_list(n, x, v, radius, inv_mass, frozen, ids, src, start, nbr, kn, ze
             inv_sum = inv_mass[i] + inv_mass[j]
             m_eff = 1.0 / inv_sum if inv_sum > 0.0 else 0.0
             vn = (v[i, 0] - v[j, 0]) * n0 + (v[i, 1] - v[j, 1]) * n1 + (v[i, 2] - v[j, 2]) * n2
-            fn = kn * (rsum - r) - 2.0 * zeta * math.sqrt(kn * m_eff) * vn
+            if law == HERTZ:
+                r_eff = radius[i] * radius[j] / rsum
+                a = math.sqrt((rsum - r) * r_eff)
+                fn = a * (kn * (rsum - r) - zeta * (m_eff * m_eff / r_eff) ** 0.2 * vn)
+            else:
+                fn = kn * (rsum - r) - 2.0 * zeta * math.sqrt(kn * m_eff) * vn
             pi[c] = ids[i]
             pj[c] = ids[j]
             fn_vec[c, 0] = fn * n0

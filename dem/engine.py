@@ -12,7 +12,7 @@ import numpy as np
 from . import contact as ck
 from . import integrate as ik
 from . import neighbor as nk
-from .params import ContactParams, PlaneWall, contact_time, max_steps_fraction
+from .params import LINEAR, ContactParams, PlaneWall, max_steps_fraction
 
 
 class TimeStepError(ValueError):
@@ -99,7 +99,8 @@ class DEM:
                 raise ValueError(f"periodic length along axis {a} = {self.hi[a] - self.lo[a]:g} m must exceed "
                                  f"2 (d_max + skin) = {2 * self.cutoff:g} m")
         mass = density * (4.0 / 3.0 * math.pi) * radius**3
-        self._check_time_step(mass.min() if n else 1.0, bool(predict_velocity))
+        r_light = float(radius[np.argmin(mass)]) if n else 1.0
+        self._check_time_step(mass.min() if n else 1.0, bool(predict_velocity), r_light)
 
         self._cap = max(16, int(n * 1.25) + 16)
         self._alloc_rows(self._cap)
@@ -115,7 +116,10 @@ class DEM:
         self._inv_mass[:n] = np.where(self._frozen[:n], 0.0, 1.0 / mass)
         mobile = mass[~self._frozen[:n]]
         mono = mobile.size > 0 and mobile.min() == mobile.max()
-        self._inv_mass_mono = 1.0 / mobile[0] if mono else None
+        # the Hertz dashpot depends on R* too: it takes every pair's masses and radii (no shortcut)
+        self._inv_mass_mono = 1.0 / mobile[0] if mono and contact.law_id == LINEAR else None
+        self._law = contact.law_id
+        self._kn, self._kt, self._zeta = contact.kernel_constants()
         self._v[:n][self._frozen[:n]] = 0.0
         self._omega[:n][self._frozen[:n]] = 0.0
         self._ids[:n] = np.arange(n) if ids is None else np.asarray(ids, dtype=np.int64)
@@ -160,14 +164,16 @@ class DEM:
             self._wall_shear[:] = 0.0
 
     # ---------------------------------------------------------------- set-up
-    def _check_time_step(self, m_min, predict_velocity=True):
-        tc = contact_time(self.contact.kn, 0.5 * m_min, self.contact.restitution)
+    def _check_time_step(self, m_min, predict_velocity=True, r_light=1.0):
+        """dt against t_c of the lightest grain's equal pair (m_eff = m_min / 2, R* = r_light / 2)."""
+        tc = self.contact.pair_contact_time(0.5 * m_min, 0.5 * r_light)
         self.t_contact = tc
         k = max_steps_fraction(predict_velocity)
         if self.dt > tc / k:
             raise TimeStepError(f"DEM time step dt = {self.dt:g} s is t_c/{tc / self.dt:.1f}; allowed dt <= t_c/{k:g} "
                                 f"= {tc / k:g} s (t_c = {tc:g} s from kn, the lightest pair and e"
-                                + ("; t_c/10 with predict_velocity=False" if predict_velocity else "") + ")")
+                                + ("; t_c/10 with predict_velocity=False" if predict_velocity else "")
+                                + (", at the impact speed" if self.contact.law_id != LINEAR else "") + ")")
         if self.dt > tc / 50.0:
             warnings.warn(f"DEM time step dt = {self.dt:g} s is t_c/{tc / self.dt:.1f} (> t_c/50): collisions are "
                           "resolved by fewer than 50 steps", stacklevel=3)
@@ -304,8 +310,8 @@ class DEM:
         n = self.n
         dt = self.dt if history_dt is None else history_dt
         args = (n, self._x, self._v, self._omega, self._radius, self._inv_mass, self._frozen, self._start,
-                self._nbr, self._rowbuf, self._shear, c.kn, c.kt_value, c.zeta, c.tangential_damping_ratio,
-                c.friction, dt, self.tangential, self._inv_mass_mono)
+                self._nbr, self._rowbuf, self._shear, self._kn, self._kt, self._zeta, c.tangential_damping_ratio,
+                c.friction, dt, self.tangential, self._inv_mass_mono, self._law)
         if self._nchunks > 1:
             ck.pair_forces_threaded(self._bounds, *args, self.f, self.tq, self._fbuf, self._tbuf)
             ck.reduce_buffers(self._fbuf, self._tbuf, self.f, self.tq, n)
@@ -317,9 +323,10 @@ class DEM:
         if len(self.walls):
             c = self.contact
             ck.wall_forces(self._x, self._v, self._omega, self._radius, self._inv_mass, self._wall_point,
-                           self._wall_normal, self._wall_start, self._wall_items, self._wall_shear, c.kn,
-                           c.kt_value, c.zeta, c.tangential_damping_ratio, c.mu_wall,
-                           self.dt if history_dt is None else history_dt, self.tangential, self.f, self.tq)
+                           self._wall_normal, self._wall_start, self._wall_items, self._wall_shear, self._kn,
+                           self._kt, self._zeta, c.tangential_damping_ratio, c.mu_wall,
+                           self.dt if history_dt is None else history_dt, self.tangential, self._law, self.f,
+                           self.tq)
 
     def _integration_state(self):
         return (self.n, self.dt, self._x, self._v, self._omega, self.f, self.tq, self._inv_mass, self._radius,
@@ -372,8 +379,8 @@ class DEM:
             if self._rows_at != self.rebuilds or self._rowbuf.shape != self._nbr.shape:
                 self._list_rows()
             c = self.contact
-            tail = (self._start, self._nbr, self._rowbuf, self._shear, c.kn, c.kt_value, c.zeta,
-                    c.tangential_damping_ratio, c.friction, self.tangential, self._inv_mass_mono)
+            tail = (self._start, self._nbr, self._rowbuf, self._shear, self._kn, self._kt, self._zeta,
+                    c.tangential_damping_ratio, c.friction, self.tangential, self._inv_mass_mono, self._law)
             walls = (self._wall_point, self._wall_normal, self._wall_start, self._wall_items, self._wall_shear,
                      c.mu_wall)
             head = (nsteps - done, rebuild_d2, fresh)
@@ -619,7 +626,7 @@ class DEM:
         self._refresh_images()
         start, nbr = self._touch_list()
         i, j, fn, ov = ck.contact_list(self.n, self._x, self._v, self._radius, self._inv_mass, self._frozen,
-                                       self._ids, self._src, start, nbr, self.contact.kn, self.contact.zeta)
+                                       self._ids, self._src, start, nbr, self._kn, self._zeta, self._law)
         return Contacts(i, j, fn, ov)
 
     def kinetic_energy(self) -> float:

@@ -168,8 +168,8 @@ def _kick_rows(row0, row1, dt, x, v, omega, f, tq, inv_mass, radius, frozen, x_b
 @numba.njit(**NB)
 def fused_step(n, dt, x, v, omega, f, tq, inv_mass, radius, frozen, x_build, v_half, w_half, predict, gravity,
                mass, f_ext, t_ext, has_ext, start, nbr, rowi, shear, kn, kt, zeta, ratio_t, mu, tangential,
-               inv_mass_mono, wall_point, wall_normal, wall_start, wall_items, wall_shear, mu_wall, then_initial,
-               S, P, wall_ptr):
+               inv_mass_mono, law, wall_point, wall_normal, wall_start, wall_items, wall_shear, mu_wall,
+               then_initial, S, P, wall_ptr):
     """Pair forces, wall forces and the end of the step in one pass over the rows (serial; ghosts already
     refreshed). Row i's force is complete once the entries of rows 0..i are done, as the half list holds,
     for owned i, only partners j > i and ghosts; so each block of contacts is followed by the wall
@@ -187,7 +187,7 @@ def fused_step(n, dt, x, v, omega, f, tq, inv_mass, radius, frozen, x_build, v_h
         k, m = ck.collect_touching(k, k1, x, radius, rowi, nbr, shear, tangential, P)
         if m > 0:
             ck.block_forces(S, P, m, n, x, v, omega, radius, inv_mass, rowi, nbr, shear, kn, kt, zeta, ratio_t,
-                            mu, dt, inv_mass_mono, tangential, f, tq)
+                            mu, dt, inv_mass_mono, tangential, law, f, tq)
         # rows whose entries all lie before k are complete; the row of entry k - 1 only if it ends there
         row1 = rowi[k - 1] if k < k1 else n
         if k < k1 and start[rowi[k - 1] + 1] <= k:
@@ -195,13 +195,13 @@ def fused_step(n, dt, x, v, omega, f, tq, inv_mass, radius, frozen, x_build, v_h
         if row1 > done:
             ck.wall_forces_upto(row1, wall_ptr, x, v, omega, radius, inv_mass, wall_point, wall_normal,
                                 wall_start, wall_items, wall_shear, kn, kt, zeta, ratio_t, mu_wall, dt,
-                                tangential, f, tq)
+                                tangential, law, f, tq)
             dmax = _kick_rows(done, row1, dt, x, v, omega, f, tq, inv_mass, radius, frozen, x_build, v_half,
                               w_half, predict, gravity, mass, f_ext, t_ext, has_ext, then_initial, dmax)
             done = row1
     if done < n:
         ck.wall_forces_upto(n, wall_ptr, x, v, omega, radius, inv_mass, wall_point, wall_normal, wall_start,
-                            wall_items, wall_shear, kn, kt, zeta, ratio_t, mu_wall, dt, tangential, f, tq)
+                            wall_items, wall_shear, kn, kt, zeta, ratio_t, mu_wall, dt, tangential, law, f, tq)
         dmax = _kick_rows(done, n, dt, x, v, omega, f, tq, inv_mass, radius, frozen, x_build, v_half, w_half,
                           predict, gravity, mass, f_ext, t_ext, has_ext, then_initial, dmax)
     return dmax
@@ -210,8 +210,8 @@ def fused_step(n, dt, x, v, omega, f, tq, inv_mass, radius, frozen, x_build, v_h
 @numba.njit(**NB)
 def run_serial(nsteps, rebuild_d2, fresh, n, ng, src, shift, dt, x, v, omega, f, tq, inv_mass, radius, frozen,
                x_build, v_half, w_half, predict, gravity, mass, f_ext, t_ext, has_ext, start, nbr, rowi, shear, kn,
-               kt, zeta, ratio_t, mu, tangential, inv_mass_mono, wall_point, wall_normal, wall_start, wall_items,
-               wall_shear, mu_wall, fuse):
+               kt, zeta, ratio_t, mu, tangential, inv_mass_mono, law, wall_point, wall_normal, wall_start,
+               wall_items, wall_shear, mu_wall, fuse):
     """Up to nsteps steps of the serial engine (ghost refresh, then fused_step), the first half kick of
     the first step already done; fresh: the list was just rebuilt (ghosts current). Stops early after a
     step at whose end a grain has moved more than allowed (squared displacement > rebuild_d2), so that the
@@ -226,13 +226,13 @@ def run_serial(nsteps, rebuild_d2, fresh, n, ng, src, shift, dt, x, v, omega, f,
         if fuse:
             dmax = fused_step(n, dt, x, v, omega, f, tq, inv_mass, radius, frozen, x_build, v_half, w_half,
                               predict, gravity, mass, f_ext, t_ext, has_ext, start, nbr, rowi, shear, kn, kt, zeta,
-                              ratio_t, mu, tangential, inv_mass_mono, wall_point, wall_normal, wall_start,
+                              ratio_t, mu, tangential, inv_mass_mono, law, wall_point, wall_normal, wall_start,
                               wall_items, wall_shear, mu_wall, then_initial, S, P, wall_ptr)
         else:
             ck.pair_forces_rows(0, n, n, x, v, omega, radius, inv_mass, frozen, start, nbr, rowi, shear, kn, kt,
-                                zeta, ratio_t, mu, dt, tangential, inv_mass_mono, f, tq)
+                                zeta, ratio_t, mu, dt, tangential, inv_mass_mono, law, f, tq)
             ck.wall_forces(x, v, omega, radius, inv_mass, wall_point, wall_normal, wall_start, wall_items,
-                           wall_shear, kn, kt, zeta, ratio_t, mu_wall, dt, tangential, f, tq)
+                           wall_shear, kn, kt, zeta, ratio_t, mu_wall, dt, tangential, law, f, tq)
             if then_initial:
                 dmax = final_then_initial_rows(0, n, dt, x, v, omega, f, tq, inv_mass, radius, frozen, x_build,
                                                v_half, w_half, predict, gravity, mass, f_ext, t_ext, has_ext)
@@ -247,18 +247,18 @@ def run_serial(nsteps, rebuild_d2, fresh, n, ng, src, shift, dt, x, v, omega, f,
 @numba.njit(**NB)
 def run_threaded(nsteps, rebuild_d2, fresh, nchunks, n, ng, src, shift, dt, x, v, omega, f, tq, inv_mass, radius,
                  frozen, x_build, v_half, w_half, predict, gravity, mass, f_ext, t_ext, has_ext, bounds, start,
-                 nbr, rowi, shear, kn, kt, zeta, ratio_t, mu, tangential, inv_mass_mono, fbuf, tbuf, wall_point,
-                 wall_normal, wall_start, wall_items, wall_shear, mu_wall):
+                 nbr, rowi, shear, kn, kt, zeta, ratio_t, mu, tangential, inv_mass_mono, law, fbuf, tbuf,
+                 wall_point, wall_normal, wall_start, wall_items, wall_shear, mu_wall):
     """run_serial with the threaded kernels of the Python loop (pair forces over the chunks of bounds,
     buffers reduced in chunk order, wall forces, the threaded kicks)."""
     for s in range(nsteps):
         if s > 0 or not fresh:
             nk.update_ghosts(x, v, omega, n, ng, src, shift)
         ck.pair_forces_threaded(bounds, n, x, v, omega, radius, inv_mass, frozen, start, nbr, rowi, shear, kn,
-                                kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, f, tq, fbuf, tbuf)
+                                kt, zeta, ratio_t, mu, dt, tangential, inv_mass_mono, law, f, tq, fbuf, tbuf)
         ck.reduce_buffers(fbuf, tbuf, f, tq, n)
         ck.wall_forces(x, v, omega, radius, inv_mass, wall_point, wall_normal, wall_start, wall_items,
-                       wall_shear, kn, kt, zeta, ratio_t, mu_wall, dt, tangential, f, tq)
+                       wall_shear, kn, kt, zeta, ratio_t, mu_wall, dt, tangential, law, f, tq)
         if s < nsteps - 1:
             dmax = final_then_initial_threaded(nchunks, n, dt, x, v, omega, f, tq, inv_mass, radius, frozen,
                                                x_build, v_half, w_half, predict, gravity, mass, f_ext, t_ext,

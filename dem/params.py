@@ -9,6 +9,9 @@ rebounds with the restitution coefficient e:
     t_c     = pi / (omega_0 sqrt(1 - zeta^2)),     omega_0 = sqrt(k_n / m_eff)
 
 (t_c: time from touch until the overlap returns to zero.)
+
+law = "hertz-mindlin" selects the Hertz-Mindlin contact of LAMMPS gran/hertz/history instead (hertz.py),
+from Young's modulus, Poisson ratio, and the restitution at a reference impact speed.
 """
 from __future__ import annotations
 
@@ -16,25 +19,49 @@ import math
 from dataclasses import dataclass
 
 
+#: the contact laws and the integer id the kernels branch on (no Python objects in the inner loop)
+LAWS = {"linear": 0, "hertz-mindlin": 1}
+LINEAR, HERTZ = 0, 1
+
+
 @dataclass(frozen=True)
 class ContactParams:
-    """Linear spring-dashpot contact with tangential history and Coulomb friction.
+    """Linear spring-dashpot (or Hertz-Mindlin) contact with tangential history and Coulomb friction.
 
-    kn: normal stiffness [N/m]; kt: tangential stiffness [N/m] (None -> 2/7 kn, LAMMPS's NULL default);
+    kn: normal stiffness [N/m] (linear law; None with hertz-mindlin); kt: tangential stiffness [N/m] (None -> 2/7 kn, LAMMPS's NULL default);
     restitution: normal restitution coefficient e, 0 < e <= 1 [-]; friction: Coulomb coefficient mu >= 0 [-];
     tangential_damping_ratio: gamma_t / gamma_n [-] (0.5 as LAMMPS's NULL default);
     wall_friction: mu for particle-wall contacts (None -> friction) [-].
+    law: "linear" or "hertz-mindlin" (LAMMPS gran/hertz/history, k_n = 4/3 E*, k_t = 8 G*: hertz.py);
+    for hertz-mindlin youngs_modulus E [Pa] > 0, poisson_ratio nu in [0, 0.5), impact_speed [m/s] > 0: the
+    head-on impact speed at which a pair rebounds with `restitution` (its dashpot is viscoelastic) and at
+    which the time-step guard takes the contact time; kt must be None there (k_t follows from E, nu).
     """
 
-    kn: float
+    kn: float | None
     restitution: float
     friction: float
     kt: float | None = None
     tangential_damping_ratio: float = 0.5
     wall_friction: float | None = None
+    law: str = "linear"
+    youngs_modulus: float | None = None
+    poisson_ratio: float = 0.3
+    impact_speed: float | None = None
 
     def __post_init__(self):
-        if not self.kn > 0:
+        if self.law not in LAWS:
+            raise ValueError(f"law = {self.law!r}: allowed {', '.join(map(repr, LAWS))}")
+        if self.law == "hertz-mindlin":
+            if self.youngs_modulus is None or not self.youngs_modulus > 0:
+                raise ValueError(f"youngs_modulus = {self.youngs_modulus!r} Pa: must be > 0 for hertz-mindlin")
+            if not 0 <= self.poisson_ratio < 0.5:
+                raise ValueError(f"poisson_ratio = {self.poisson_ratio!r}: allowed range [0, 0.5)")
+            if self.impact_speed is None or not self.impact_speed > 0:
+                raise ValueError(f"impact_speed = {self.impact_speed!r} m/s: must be > 0 for hertz-mindlin")
+            if self.kt is not None:
+                raise ValueError(f"kt = {self.kt!r} N/m: the linear law's; hertz-mindlin's follows from E, nu")
+        elif self.kn is None or not self.kn > 0:
             raise ValueError(f"kn = {self.kn!r} N/m: must be > 0")
         if not 0 < self.restitution <= 1:
             raise ValueError(f"restitution = {self.restitution!r}: allowed range (0, 1]")
@@ -60,6 +87,33 @@ class ContactParams:
     @property
     def mu_wall(self) -> float:
         return self.friction if self.wall_friction is None else float(self.wall_friction)
+
+    @property
+    def law_id(self) -> int:
+        """The integer the force kernels branch on (LINEAR, HERTZ)."""
+        return LAWS[self.law]
+
+    def kernel_constants(self) -> tuple[float, float, float]:
+        """(kn, kt, zeta) as the force kernels take them: the linear law's kn [N/m], kt [N/m] and damping
+        ratio [-]; for hertz-mindlin 4/3 E* [Pa], 8 G* [Pa] and the damping prefactor c_h of hertz.py."""
+        if self.law_id == LINEAR:
+            return self.kn, self.kt_value, self.zeta
+        from . import hertz
+
+        e_star = hertz.effective_modulus(self.youngs_modulus, self.poisson_ratio)
+        g_star = hertz.effective_shear_modulus(self.youngs_modulus, self.poisson_ratio)
+        return (4.0 / 3.0 * e_star, 8.0 * g_star,
+                hertz.damping_prefactor(self.restitution, e_star, self.impact_speed))
+
+    def pair_contact_time(self, m_eff: float, r_eff: float) -> float:
+        """Contact time t_c [s] of a pair of effective mass m_eff [kg] and radius r_eff [m] (linear: t_c
+        does not depend on r_eff; hertz-mindlin: a head-on impact at impact_speed)."""
+        if self.law_id == LINEAR:
+            return contact_time(self.kn, m_eff, self.restitution)
+        from . import hertz
+
+        e_star = hertz.effective_modulus(self.youngs_modulus, self.poisson_ratio)
+        return hertz.contact_time(e_star, r_eff, m_eff, self.restitution, self.impact_speed)
 
 
 def damping_ratio(e: float) -> float:

@@ -68,8 +68,10 @@ def format_check(scene: Scene, derived: Derived) -> str:
         f"  particles   {derived.n_particles}",
         f"  domain      {box} m, periodic {periodic}, {len(scene.walls)} wall(s)",
         (
-            f"  contact     kn = {c.kn:.4g} N/m, kt = {c.kt:.4g} N/m, e = {c.restitution:.4g}, "
-            f"mu = {c.friction:.4g} (walls {c.wall_friction:.4g})"
+            (f"  contact     kn = {c.kn:.4g} N/m, kt = {c.kt:.4g} N/m, " if c.law == "linear" else
+             f"  contact     hertz-mindlin E = {c.youngs_modulus:.4g} Pa, nu = {c.poisson_ratio:.4g}, ")
+            + f"e = {c.restitution:.4g}" + ("" if c.law == "linear" else f" at {c.impact_speed:.4g} m/s")
+            + f", mu = {c.friction:.4g} (walls {c.wall_friction:.4g})"
         ),
         (
             f"  time step   dt = {dem.dt:.4g} s = t_c/{1 / derived.dt_over_tc:.1f} "

@@ -113,6 +113,10 @@ def build_dem(scene: Scene, engine: ModuleType | None = None, particles: dict | 
         kt=c.kt,
         tangential_damping_ratio=c.tangential_damping_ratio,
         wall_friction=c.wall_friction,
+        law=c.law,
+        youngs_modulus=c.youngs_modulus,
+        poisson_ratio=c.poisson_ratio,
+        impact_speed=c.impact_speed,
     )
     walls = [eng.PlaneWall(point=w.point, normal=w.normal) for w in scene.walls]  # PlaneWall normalises
     if _needs_buoyancy_force(scene):
@@ -203,6 +207,8 @@ class CollisionProbe:
         self.v_before = self._prev[2]
         m = parallel.gather_particles(dem, {"mass": dem.mass}, root_only=False)["mass"]
         self.m_eff = float(m[0] * m[1] / (m[0] + m[1]))
+        r = parallel.gather_particles(dem, {"radius": dem.radius}, root_only=False)["radius"]
+        self.r_eff = float(r[0] * r[1] / (r[0] + r[1]))
 
     @staticmethod
     def _gap_and_vn(dem) -> tuple[float, float]:
@@ -228,8 +234,17 @@ class CollisionProbe:
         self._prev = (t, gap, vn)
 
     def result(self, scene: Scene) -> dict:
-        e_in = scene.contact.restitution
-        t_c = contact_time(scene.contact.kn, self.m_eff, e_in)
+        c = scene.contact
+        e_in = c.restitution
+        if c.law == "hertz-mindlin":
+            # the viscoelastic dashpot's e and t_c at the measured approach speed (fesed.dem.hertz)
+            from fesed.dem import hertz
+
+            e_star = hertz.effective_modulus(c.youngs_modulus, c.poisson_ratio)
+            e_in, t_c = hertz.head_on(e_star, self.r_eff, self.m_eff, c.restitution, c.impact_speed,
+                                      abs(self.v_before))
+        else:
+            t_c = contact_time(c.kn, self.m_eff, e_in)
         out = {
             "restitution_input": e_in,
             "contact_time_analytic_s": t_c,

@@ -87,8 +87,19 @@ def population(p: Particles, domain: Domain | None = None) -> Population:
 
 
 def scene_contact_time(scene: Scene) -> float:
-    """Contact time (s) of the lightest pair (m_eff = m_min / 2), the one that limits the time step."""
-    return contact_time(scene.contact.kn, population(scene.particles).m_eff, scene.contact.restitution)
+    """Contact time (s) of the lightest pair (m_eff = m_min / 2), the one that limits the time step.
+
+    Linear law: pi / (omega_0 sqrt(1 - zeta^2)) (fesed.dem.params.contact_time). Hertz-Mindlin: the head-on
+    collision at contact.impact_speed v, t_c = T_c(beta(e)) delta_0 / v with delta_0 = (15 m_eff v^2 /
+    (16 E* sqrt(R*)))^(2/5), R* = d_min / 4 (fesed.dem.hertz.contact_time; undamped 2.868 (m_eff^2 /
+    (R* E*^2 v))^(1/5)): the same function as the engine's guard."""
+    c, pop = scene.contact, population(scene.particles)
+    if c.law == "hertz-mindlin":
+        from fesed.dem import hertz
+
+        e_star = hertz.effective_modulus(c.youngs_modulus, c.poisson_ratio)
+        return hertz.contact_time(e_star, pop.d_min / 4.0, pop.m_eff, c.restitution, c.impact_speed)
+    return contact_time(c.kn, pop.m_eff, c.restitution)
 
 
 def effective_gravity(scene: Scene, density: float) -> np.ndarray:
@@ -133,7 +144,7 @@ def check_scene(scene: Scene) -> list[str]:
     """Cross-field checks of a type-checked scene; returns one message per problem."""
     errs = _check_name(scene) + _check_tables(scene) + check_threads(scene)
     if scene.particles is not None:
-        dem = _check_domain(scene) + _check_walls(scene) + _check_friction(scene)
+        dem = _check_domain(scene) + _check_walls(scene) + _check_friction(scene) + _check_contact_law(scene)
         if not (errs or dem):  # particle checks need a sound box and walls
             dem = _check_particles(scene)
         if not (errs or dem):  # the time step needs particles with a finite mass and contact time
@@ -277,6 +288,28 @@ def _check_friction(scene: Scene) -> list[str]:
             and (key == "friction" or c.wall_friction != c.friction)]  # (wall_friction defaults to friction)
 
 
+def _check_contact_law(scene: Scene) -> list[str]:
+    """Each law's own keys: kn (and kt) for the linear law; youngs_modulus and impact_speed for
+    hertz-mindlin, whose stiffnesses follow from E and nu."""
+    c = scene.contact
+    if c.law == "linear":
+        return [] if c.kn is not None else [
+            "missing required key 'contact.kn' of the linear law (contact.law = \"linear\", the default): "
+            "normal spring stiffness (units: N/m), allowed (0, inf); or set contact.law = \"hertz-mindlin\""]
+    errs = [f"missing required key 'contact.{key}' of contact.law = \"hertz-mindlin\": {what}"
+            for key, what in (("youngs_modulus", "Young's modulus (units: Pa), allowed (0, inf)"),
+                              ("impact_speed", "the impact speed at which the restitution holds (units: m/s), "
+                                               "allowed (0, inf)")) if getattr(c, key) is None]
+    errs += [f'contact.{key} = {fmt(getattr(c, key))} N/m belongs to the linear law: contact.law = '
+             f'"hertz-mindlin" takes its stiffnesses from contact.youngs_modulus and contact.poisson_ratio; '
+             f'remove contact.{key}' for key in ("kn", "kt") if getattr(c, key) is not None
+             and (key == "kn" or c.kn is None)]  # (a given kn also resolved kt to 2/7 kn)
+    if scene.particles.bed is not None:
+        errs.append('contact.law = "hertz-mindlin" with [particles.bed]: the sheet-flow bed is settled with the '
+                    'linear law (fesed.sheetflow.bed); use contact.law = "linear" there')
+    return errs
+
+
 def _grain_kinds(p: Particles) -> list[tuple[str, float, float]]:
     """(key of the grain or its table, diameter in m, density in kg/m3) of each kind of initial grain."""
     if p.bed is not None:
@@ -313,7 +346,11 @@ def _check_grain_numbers(scene: Scene) -> list[str]:
         return errs
     pop = population(scene.particles)
     t_c = scene_contact_time(scene)
-    if not 0.0 < t_c < math.inf:
+    if not 0.0 < t_c < math.inf and scene.contact.law == "hertz-mindlin":
+        errs.append(f"contact.youngs_modulus = {fmt(scene.contact.youngs_modulus)} Pa with the lightest pair's "
+                    f"effective mass m_eff = {fmt(pop.m_eff)} kg gives a contact time t_c = {fmt(t_c)} s, not a "
+                    "positive finite number: give contact.youngs_modulus in Pa and contact.impact_speed in m/s")
+    elif not 0.0 < t_c < math.inf:
         errs.append(f"contact.kn = {fmt(scene.contact.kn)} N/m with the lightest pair's effective mass "
                     f"m_eff = {fmt(pop.m_eff)} kg gives a contact time t_c = pi sqrt(m_eff/kn) / sqrt(1 - "
                     f"zeta^2) = {fmt(t_c)} s, not a positive finite number (kn / m_eff = "
@@ -741,7 +778,10 @@ def _check_time(scene: Scene) -> list[str]:
                 Interval(0.0, t_c / k, lo_open=True),
                 "s",
                 f"it must not exceed t_c/{k:g}, where t_c = {fmt(t_c)} s is the contact time "
-                f"of the lightest pair (contact.kn, contact.restitution, particle mass)"
+                f"of the lightest pair ("
+                + ("contact.youngs_modulus, poisson_ratio, restitution at contact.impact_speed"
+                   if scene.contact.law == "hertz-mindlin" else "contact.kn, contact.restitution")
+                + ", particle mass)"
                 + ("; t_c/10 with dem.predict_velocity = false" if scene.dem.predict_velocity else ""),
             )
         )

@@ -222,9 +222,9 @@ class Wall:
 
 @scene_table
 class Contact:
-    """Hookean spring-dashpot contact with Coulomb friction (LAMMPS gran/hooke/history); walls use it too."""
+    """Grain contact with Coulomb friction: Hookean spring-dashpot (LAMMPS gran/hooke/history) or
+    Hertz-Mindlin (gran/hertz/history); walls use it too."""
 
-    kn: float = param("normal spring stiffness", "N/m", gt=0)
     restitution: float = param(
         "normal coefficient of restitution e (sets the normal damping)", "1", gt=0, le=1
     )
@@ -232,6 +232,22 @@ class Contact:
         "Coulomb friction coefficient mu (sand, glass: 0.1-0.8; a warning above 1, an error above 10, where "
         "sliding needs a tangential spring displacement of 35 normal overlaps: never, the same as no slip)",
         "1", ge=0)
+    law: str = param(
+        "contact law: \"linear\" (Hookean spring-dashpot, LAMMPS gran/hooke/history) or \"hertz-mindlin\" "
+        "(Hertz normal force 4/3 E* sqrt(R*) delta^1.5, Mindlin no-slip tangential stiffness 8 G* sqrt(R* "
+        "delta), viscoelastic dashpot: LAMMPS gran/hertz/history; fesed.dem.hertz)",
+        default="linear", choices=("linear", "hertz-mindlin"))
+    kn: float | None = param("normal spring stiffness (linear law: required; hertz-mindlin: not allowed)",
+                             "N/m", default=None, gt=0)
+    youngs_modulus: float | None = param(
+        "Young's modulus E of grains and walls (hertz-mindlin: required; soft-sphere DEM takes 1e6-1e8 Pa, "
+        "far below quartz's 7e10, so that dt stays practical)", "Pa", default=None, gt=0)
+    poisson_ratio: float = param("Poisson ratio nu of grains and walls (hertz-mindlin)", "1", default=0.3,
+                                 ge=0, lt=0.5)
+    impact_speed: float | None = param(
+        "normal impact speed at which hertz-mindlin's viscoelastic dashpot gives contact.restitution (slower "
+        "impacts rebound more) and the time-step check takes the contact time (hertz-mindlin: required)",
+        "m/s", default=None, gt=0)
     kt: float | None = param(
         "tangential spring stiffness", "N/m", default=None, ge=0, derived="2/7 kn (LAMMPS)"
     )
@@ -965,7 +981,7 @@ def _resolve_defaults(scene: Scene) -> Scene:
             scene = dataclasses.replace(scene, sheetflow=dataclasses.replace(scene.sheetflow,
                                                                              sample_every=every))
     contact, dem = scene.contact, scene.dem
-    if contact.kt is None:
+    if contact.kt is None and contact.kn is not None:
         contact = dataclasses.replace(contact, kt=2.0 / 7.0 * contact.kn)  # LAMMPS' default for kt = NULL
     if contact.wall_friction is None:
         contact = dataclasses.replace(contact, wall_friction=contact.friction)

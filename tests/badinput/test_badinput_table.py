@@ -279,6 +279,15 @@ CASES = {
     # missing and unknown keys
     "missing required key": F(GOOD_FILE.replace("kn = 20.0\n", ""), key="contact.kn", value=None,
                               also=["missing required key", "N/m"]),
+    "hertz-mindlin without a Young's modulus": F(GOOD_FILE.replace("kn = 20.0\n", 'law = "hertz-mindlin"\n'
+                                                                   "impact_speed = 0.1\n"),
+                                                 key="contact.youngs_modulus", value=None,
+                                                 also=["missing required key", "Pa"]),
+    "hertz-mindlin with the linear kn": F(GOOD_FILE.replace("kn = 20.0\n", 'law = "hertz-mindlin"\nkn = 20.0\n'
+                                                            "youngs_modulus = 5e6\nimpact_speed = 0.1\n"),
+                                          key="contact.kn", value="20", also=["linear law"]),
+    "unknown contact law": S(TWO, 'contact.law="hooke"', key="contact.law", value='"hooke"',
+                             also=["hertz-mindlin"]),
     "missing end time": F(GOOD_FILE.replace("t_end = 4e-6\n", ""), key="run.t_end", value=None,
                           also=["missing required key"]),
     "missing table": F(GOOD_FILE.replace("[contact]\nkn = 20.0\nrestitution = 0.5\nfriction = 0.4\n", ""),

@@ -82,7 +82,7 @@ def _collision(beta: float) -> tuple[float, float]:
 
 @lru_cache(maxsize=64)
 def damping_beta(e: float) -> float:
-    """The dimensionless viscoelastic damping beta [-] whose head-on collision rebounds with e (0 < e <= 1)."""
+    """The dimensionless viscoelastic damping beta [-] whose head-on collision rebounds with e, 0 < e <= 1."""
     if not 0.0 < e <= 1.0:
         raise ValueError(f"restitution = {e!r}: allowed range (0, 1]")
     if e == 1.0:
@@ -98,7 +98,8 @@ def damping_beta(e: float) -> float:
 
 
 def damping_prefactor(e: float, e_star: float, impact_speed: float) -> float:
-    """c_h [kg^(3/5) m^(-4/5) s^-1... i.e. such that m_eff gamma_n = c_h (m_eff^2 / R*)^(1/5) in kg/(m s)]."""
+    """c_h [kg^(3/5) m^(-4/5) s^-1], such that m_eff gamma_n = c_h (m_eff^2 / R*)^(1/5) [kg/(m s)] gives the
+    restitution e [-] at impact_speed [m/s]; e_star: E* [Pa]."""
     return damping_beta(e) * impact_speed**-0.2 * (16.0 * e_star / 15.0) ** 0.6
 
 

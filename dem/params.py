@@ -28,7 +28,8 @@ LINEAR, HERTZ = 0, 1
 class ContactParams:
     """Linear spring-dashpot (or Hertz-Mindlin) contact with tangential history and Coulomb friction.
 
-    kn: normal stiffness [N/m] (linear law; None with hertz-mindlin); kt: tangential stiffness [N/m] (None -> 2/7 kn, LAMMPS's NULL default);
+    kn: normal stiffness [N/m] (linear law; None with hertz-mindlin); kt: tangential stiffness [N/m]
+    (None -> 2/7 kn, LAMMPS's NULL default);
     restitution: normal restitution coefficient e, 0 < e <= 1 [-]; friction: Coulomb coefficient mu >= 0 [-];
     tangential_damping_ratio: gamma_t / gamma_n [-] (0.5 as LAMMPS's NULL default);
     wall_friction: mu for particle-wall contacts (None -> friction) [-].
@@ -54,13 +55,13 @@ class ContactParams:
             raise ValueError(f"law = {self.law!r}: allowed {', '.join(map(repr, LAWS))}")
         if self.law == "hertz-mindlin":
             if self.youngs_modulus is None or not self.youngs_modulus > 0:
-                raise ValueError(f"youngs_modulus = {self.youngs_modulus!r} Pa: must be > 0 for hertz-mindlin")
+                raise ValueError(f"youngs_modulus = {self.youngs_modulus!r} Pa: must be > 0 (hertz-mindlin)")
             if not 0 <= self.poisson_ratio < 0.5:
                 raise ValueError(f"poisson_ratio = {self.poisson_ratio!r}: allowed range [0, 0.5)")
             if self.impact_speed is None or not self.impact_speed > 0:
-                raise ValueError(f"impact_speed = {self.impact_speed!r} m/s: must be > 0 for hertz-mindlin")
+                raise ValueError(f"impact_speed = {self.impact_speed!r} m/s: must be > 0 (hertz-mindlin)")
             if self.kt is not None:
-                raise ValueError(f"kt = {self.kt!r} N/m: the linear law's; hertz-mindlin's follows from E, nu")
+                raise ValueError(f"kt = {self.kt!r} N/m: the linear law's; hertz-mindlin's is 8 G* (E, nu)")
         elif self.kn is None or not self.kn > 0:
             raise ValueError(f"kn = {self.kn!r} N/m: must be > 0")
         if not 0 < self.restitution <= 1:

@@ -347,9 +347,10 @@ def _check_grain_numbers(scene: Scene) -> list[str]:
     pop = population(scene.particles)
     t_c = scene_contact_time(scene)
     if not 0.0 < t_c < math.inf and scene.contact.law == "hertz-mindlin":
-        errs.append(f"contact.youngs_modulus = {fmt(scene.contact.youngs_modulus)} Pa with the lightest pair's "
-                    f"effective mass m_eff = {fmt(pop.m_eff)} kg gives a contact time t_c = {fmt(t_c)} s, not a "
-                    "positive finite number: give contact.youngs_modulus in Pa and contact.impact_speed in m/s")
+        errs.append(f"contact.youngs_modulus = {fmt(scene.contact.youngs_modulus)} Pa with the lightest "
+                    f"pair's effective mass m_eff = {fmt(pop.m_eff)} kg gives a contact time t_c = "
+                    f"{fmt(t_c)} s, not a positive finite number: give contact.youngs_modulus in Pa and "
+                    "contact.impact_speed in m/s")
     elif not 0.0 < t_c < math.inf:
         errs.append(f"contact.kn = {fmt(scene.contact.kn)} N/m with the lightest pair's effective mass "
                     f"m_eff = {fmt(pop.m_eff)} kg gives a contact time t_c = pi sqrt(m_eff/kn) / sqrt(1 - "

@@ -283,8 +283,9 @@ CASES = {
                                                                    "impact_speed = 0.1\n"),
                                                  key="contact.youngs_modulus", value=None,
                                                  also=["missing required key", "Pa"]),
-    "hertz-mindlin with the linear kn": F(GOOD_FILE.replace("kn = 20.0\n", 'law = "hertz-mindlin"\nkn = 20.0\n'
-                                                            "youngs_modulus = 5e6\nimpact_speed = 0.1\n"),
+    "hertz-mindlin with the linear kn": F(GOOD_FILE.replace("kn = 20.0\n", 'law = "hertz-mindlin"\n'
+                                                            "kn = 20.0\nyoungs_modulus = 5e6\n"
+                                                            "impact_speed = 0.1\n"),
                                           key="contact.kn", value="20", also=["linear law"]),
     "unknown contact law": S(TWO, 'contact.law="hooke"', key="contact.law", value='"hooke"',
                              also=["hertz-mindlin"]),

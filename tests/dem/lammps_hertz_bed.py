@@ -60,8 +60,8 @@ def hertz_input(bed_in: str) -> str:
     out, swapped = [], 0
     for line in bed_in.splitlines():
         if line.startswith("pair_style"):
-            line, swapped = f"pair_style gran/hertz/history {kn!r} {kt!r} {gn!r} {0.5 * gn!r} {FRICTION!r} 1", \
-                swapped + 1
+            line = f"pair_style gran/hertz/history {kn!r} {kt!r} {gn!r} {0.5 * gn!r} {FRICTION!r} 1"
+            swapped += 1
         elif line.startswith("fix       3 all wall/gran"):
             line, swapped = (f"fix       3 all wall/gran hertz/history {kn!r} {kt!r} {gw!r} {0.5 * gw!r} "
                              f"{FRICTION!r} 1 yplane 0.0 NULL"), swapped + 1
@@ -89,7 +89,8 @@ def run_fesed(threads=1) -> dict:
     n = len(x)
     lx, lz = NX * SPACING, NZ * SPACING
     dem = DEM(x, radius=np.full(n, D / 2), density=np.full(n, RHO_S), lo=(0.0, 0.0, 0.0),
-              hi=(lx, 3 * NY * SPACING, lz), periodic=(True, False, True), contact=contact(), dt=DT, skin=SKIN,
+              hi=(lx, 3 * NY * SPACING, lz), periodic=(True, False, True), contact=contact(), dt=DT,
+              skin=SKIN,
               walls=[PlaneWall(point=(0.0, 0.0, 0.0), normal=(0.0, 1.0, 0.0))],
               gravity=(0.0, -9.81 * (1.0 - RHO_F / RHO_S), 0.0), threads=threads)
     dem.run(NSETTLE)

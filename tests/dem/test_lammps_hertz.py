@@ -79,10 +79,35 @@ def test_head_on_undamped_matches_hertz():
     assert t_c == pytest.approx(t_c_johnson, rel=2e-4)  # the 3-digit constant of Johnson's eq. 11.24
     t_in, t_out = _crossings(gaps, times)
     peak = -gaps.min()
-    print(f"t_c/analytic - 1 = {(t_out - t_in) / t_c - 1:.1e}, peak overlap/analytic - 1 = {peak / delta0 - 1:.1e}")
+    print(f"t_c/analytic - 1 = {(t_out - t_in) / t_c - 1:.1e}, "
+          f"peak overlap/analytic - 1 = {peak / delta0 - 1:.1e}")
     assert t_out - t_in == pytest.approx(t_c, rel=1e-5)
     assert peak == pytest.approx(delta0, rel=1e-5)
     assert dem.v[1, 0] - dem.v[0, 0] == pytest.approx(v, rel=1e-9)
+
+
+def test_static_overlap_force_is_hertz():
+    """Grains at rest, overlapping each other (R* = r/2) and a wall (R* = r) by 1 % of d: the set-up
+    force and DEM.contacts() give Hertz's 4/3 E* sqrt(R*) delta^(3/2) (the dashpot sees v = 0)."""
+    from fesed.dem import DEM, ContactParams, PlaneWall, hertz
+
+    d, rho, ov = cases.D, cases.RHO, 0.01 * cases.D
+    c = ContactParams(None, 0.5, 0.4, law="hertz-mindlin", youngs_modulus=cases.YOUNG,
+                      poisson_ratio=cases.POISSON, impact_speed=0.2)
+    e_star = hertz.effective_modulus(cases.YOUNG, cases.POISSON)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="DEM time step")
+        dem = DEM([[0, 3 * d, 0], [d - ov, 3 * d, 0], [0, d / 2 - ov, 3 * d]], d / 2, rho, (-5 * d, 0, -5 * d),
+                  (5 * d, 5 * d, 5 * d), contact=c, dt=1e-7, skin=0.1 * d,
+                  walls=[PlaneWall((0, 0, 0), (0, 1, 0))])
+    f_pair = 4 / 3 * e_star * math.sqrt(d / 4) * ov**1.5
+    f_wall = 4 / 3 * e_star * math.sqrt(d / 2) * ov**1.5
+    assert dem.force[0] == pytest.approx([-f_pair, 0, 0], rel=1e-12)
+    assert dem.force[1] == pytest.approx([f_pair, 0, 0], rel=1e-12)
+    assert dem.force[2] == pytest.approx([0, f_wall, 0], rel=1e-12)
+    contacts = dem.contacts()
+    assert len(contacts.i) == 1
+    assert np.linalg.norm(contacts.normal_force[0]) == pytest.approx(f_pair, rel=1e-12)
 
 
 @pytest.mark.parametrize("e, speed_factor", [(0.5, 1.0), (0.5, 0.25), (0.5, 4.0), (0.1, 1.0)])
@@ -109,7 +134,8 @@ def test_head_on_damped_restitution(e, speed_factor):
 @pytest.fixture(scope="module")
 def live_lammps(tmp_path_factory, lmp):
     if lmp is None:
-        pytest.skip("LAMMPS (`lmp`) is not on PATH (test_hertz_matches_committed_lammps_reference still runs)")
+        pytest.skip("LAMMPS (`lmp`) is not on PATH "
+                    "(test_hertz_matches_committed_lammps_reference still runs)")
     done = {}
 
     def get(name):

@@ -22,6 +22,10 @@ class ContactParams:
     kt: float | None = None
     tangential_damping_ratio: float = 0.5
     wall_friction: float | None = None
+    law: str = "linear"  # the real engine's contact-law fields (fesed.dem.params), unused here
+    youngs_modulus: float | None = None
+    poisson_ratio: float = 0.3
+    impact_speed: float | None = None
 
 
 @dataclass(frozen=True)

@@ -171,9 +171,10 @@ class DEM:
         k = max_steps_fraction(predict_velocity)
         if self.dt > tc / k:
             raise TimeStepError(f"DEM time step dt = {self.dt:g} s is t_c/{tc / self.dt:.1f}; allowed dt <= t_c/{k:g} "
-                                f"= {tc / k:g} s (t_c = {tc:g} s from kn, the lightest pair and e"
-                                + ("; t_c/10 with predict_velocity=False" if predict_velocity else "")
-                                + (", at the impact speed" if self.contact.law_id != LINEAR else "") + ")")
+                                f"= {tc / k:g} s (t_c = {tc:g} s from "
+                                + ("kn" if self.contact.law_id == LINEAR else "E, nu, the impact speed")
+                                + ", the lightest pair and e"
+                                + ("; t_c/10 with predict_velocity=False" if predict_velocity else "") + ")")
         if self.dt > tc / 50.0:
             warnings.warn(f"DEM time step dt = {self.dt:g} s is t_c/{tc / self.dt:.1f} (> t_c/50): collisions are "
                           "resolved by fewer than 50 steps", stacklevel=3)

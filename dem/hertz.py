@@ -9,11 +9,14 @@ a = sqrt(R* delta):
 
 with k_n, k_t in pressure units. With k_n = 4/3 E* and k_t = 8 G* this is Hertz's normal force
 (4/3) E* sqrt(R*) delta^(3/2) and Mindlin's no-slip tangential stiffness 8 G* sqrt(R* delta)
-(Johnson 1985, Contact Mechanics, eqs. 4.22-4.23 and 7.33), for identical materials of Young's modulus E
+(Johnson 1985, Contact Mechanics, ch. 4 and ch. 7), for identical materials of Young's modulus E
 and Poisson ratio nu:
 
     E* = E / (2 (1 - nu^2)),   G* = G / (2 (2 - nu)),   G = E / (2 (1 + nu))
     R* = r_i r_j / (r_i + r_j)   (a flat wall: R* = r_i),   m_eff = m_i m_j / (m_i + m_j)   (wall: m_i)
+
+(LAMMPS doc page pair_gran; Kuwabara & Kono 1987, Jpn. J. Appl. Phys. 26, 1230; Brilliantov et al. 1996,
+Phys. Rev. E 53, 5382)
 
 The dashpot a m_eff gamma_n v_n is the viscoelastic sphere of Kuwabara & Kono (1987), whose restitution
 falls with the impact speed. fesed fixes gamma_n pair by pair so that a head-on collision at the
@@ -25,7 +28,7 @@ delta_0 = (15 m_eff v^2 / (16 E* sqrt(R*)))^(2/5) and of delta_0 / v the collisi
 so e depends on beta alone (e = -X' when X returns to 0), and m_eff gamma_n = c_h (m_eff^2 / R*)^(1/5) with
 c_h = beta(e) v_ref^(-1/5) (16 E* / 15)^(3/5). The contact time is t_c = T_c(beta) delta_0 / v; undamped
 (beta = 0) T_c = 2 int_0^1 (1 - x^(5/2))^(-1/2) dx = (4/5) B(2/5, 1/2) = 2.9432, so
-t_c = 2.868 (m_eff^2 / (R* E*^2 v))^(1/5) (Johnson 1985, eq. 11.24).
+t_c = 2.868 (m_eff^2 / (R* E*^2 v))^(1/5) (Johnson 1985, ch. 11).
 """
 from __future__ import annotations
 

@@ -28,6 +28,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 REFERENCE = HERE / "lammps_hertz_bed_reference.json"
+SHARED_BED_IN = HERE.parents[1].parent / "shared" / "peers" / "lammps" / "bed.in"  # <repo>/../shared
 
 D, RHO_S, RHO_F = 2.7e-4, 2650.0, 1000.0
 YOUNG, POISSON, RESTITUTION, V_REF, FRICTION = 5.0e6, 0.3, 0.01, 0.2, 0.4
@@ -70,15 +71,27 @@ def hertz_input(bed_in: str) -> str:
     return "\n".join(out) + "\n"
 
 
-def run_lammps(bed_in: Path, workdir: Path, lmp="lmp") -> dict:
+def start_lammps(bed_in: Path, workdir: Path, lmp="lmp") -> subprocess.Popen:
+    """LAMMPS on the Hertz bed in a subprocess (read it with finish_lammps)."""
     workdir.mkdir(parents=True, exist_ok=True)
     (workdir / "bed-hertz.in").write_text(hertz_input(bed_in.read_text()))
     cmd = [lmp, "-in", "bed-hertz.in", "-var", "NSETTLE", str(NSETTLE), "-var", "NPACKED", str(NPACKED),
            "-var", "nx", str(NX), "-var", "ny", str(NY), "-var", "nz", str(NZ), "-log", "none", "-nocite"]
-    text = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, check=True, timeout=1800).stdout
-    res = dict(re.findall(r"(\w+)=([0-9.eE+-]+)", re.search(r"RESULT .*", text).group(0)))
+    return subprocess.Popen(cmd, cwd=workdir, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish_lammps(proc: subprocess.Popen) -> dict:
+    """LAMMPS's particle count, solid fraction and mean contacts in the slab (bed.in's RESULT line)."""
+    out, err = proc.communicate(timeout=1800)
+    if proc.returncode != 0:
+        raise RuntimeError(f"lmp failed ({proc.returncode}):\n{err[-4000:]}")
+    res = dict(re.findall(r"(\w+)=([0-9.eE+-]+)", re.search(r"RESULT .*", out).group(0)))
     return {"engine": "lammps", "particles": int(float(res["natoms"])), "solid_fraction": float(res["phi"]),
             "mean_contacts": float(res["cn"])}
+
+
+def run_lammps(bed_in: Path, workdir: Path, lmp="lmp") -> dict:
+    return finish_lammps(start_lammps(bed_in, workdir, lmp))
 
 
 def run_fesed(threads=1) -> dict:
@@ -121,5 +134,4 @@ def write_reference(bed_in: Path, lmp="lmp") -> Path:
 
 
 if __name__ == "__main__":
-    shared = HERE.parents[2] / "shared" / "peers" / "lammps" / "bed.in"
-    print(write_reference(Path(sys.argv[1]) if len(sys.argv) > 1 else shared))
+    print(write_reference(Path(sys.argv[1]) if len(sys.argv) > 1 else SHARED_BED_IN))

@@ -2,7 +2,7 @@
 analytic collision and against LAMMPS, pair by pair and on the reference settling bed.
 
 1. Head-on, undamped (e = 1): the peak overlap delta_0 = (15 m_eff v^2 / (16 E* sqrt(R*)))^(2/5) and the
-   contact time t_c = 2.9432 delta_0 / v (Johnson 1985, eq. 11.24; fesed.dem.hertz) to 1e-5, and the
+   contact time t_c = 2.9432 delta_0 / v (Johnson 1985, ch. 11; fesed.dem.hertz) to 1e-5, and the
    rebound speed to 1e-9. At dt = t_c/2000 the scheme's error is (dt/t_c)^2 ~ 3e-7; a wrong exponent or
    prefactor (a linear spring, 4/3 missing, R* = r) moves these by tens of percent. Damped: the rebound
    at the impact speed equals contact.restitution, and at other speeds follows the viscoelastic
@@ -15,14 +15,13 @@ analytic collision and against LAMMPS, pair by pair and on the reference settlin
    most: lammps_hertz_reference.md). A law differing in k_t (2/7 k_n instead of 8 G*), in the dashpot's
    a factor or in R* misses by percents.
 3. The reference bed under Hertz-Mindlin (lammps_hertz_bed.py, 3,100 grains, 45,000 steps): solid fraction
-   and mean contacts in the slab within 3 % of LAMMPS's (the committed lammps_hertz_bed_reference.json,
-   or LAMMPS run alongside where `lmp` is on PATH and FESED_LIVE_LAMMPS_BED=1).
+   and mean contacts in the slab within 3 % of LAMMPS's (run alongside where `lmp` is on PATH, and then
+   equal to the committed lammps_hertz_bed_reference.json; elsewhere that file).
 """
 from __future__ import annotations
 
 import json
 import math
-import os
 import warnings
 
 import numpy as np
@@ -76,7 +75,7 @@ def test_head_on_undamped_matches_hertz():
     gaps, times, dem, t_c, _, e_star, m = _head_on(1.0, v)
     delta0 = hertz.peak_overlap(e_star, cases.D / 4, m / 2, v)
     t_c_johnson = 2.868 * ((m / 2) ** 2 / (cases.D / 4 * e_star**2 * v)) ** 0.2
-    assert t_c == pytest.approx(t_c_johnson, rel=2e-4)  # the 3-digit constant of Johnson's eq. 11.24
+    assert t_c == pytest.approx(t_c_johnson, rel=2e-4)  # the textbook constant 2.868 has 4 digits
     t_in, t_out = _crossings(gaps, times)
     peak = -gaps.min()
     print(f"t_c/analytic - 1 = {(t_out - t_in) / t_c - 1:.1e}, "
@@ -198,19 +197,27 @@ def test_hertz_cases_cover_sticking_and_sliding(name, sliding):
 
 
 # ------------------------------------------------------------------------------------- bed vs LAMMPS
-def test_hertz_bed_matches_lammps(lmp, shared_dir):
-    ours = bed.run_fesed()
-    ref = json.loads(bed.REFERENCE.read_text())
-    source = "tests/dem/lammps_hertz_bed_reference.json"
-    if lmp is not None and os.environ.get("FESED_LIVE_LAMMPS_BED") == "1":
-        import tempfile
-        from pathlib import Path
-
-        with tempfile.TemporaryDirectory() as tmp:
-            ref = bed.run_lammps(shared_dir / "peers" / "lammps" / "bed.in", Path(tmp), lmp)
-        source = "lmp, live"
+def test_hertz_bed_matches_lammps(lmp, tmp_path):
+    """fesed's Hertz bed against LAMMPS's: run alongside (a subprocess, one core) where `lmp` and
+    ../shared/peers/lammps/bed.in are there, and then also equal to the committed reference exactly (the
+    run is deterministic); elsewhere against the committed reference."""
+    committed = json.loads(bed.REFERENCE.read_text())
+    assert committed["scene"]["nx"] == bed.NX and committed["scene"]["youngs_modulus"] == bed.YOUNG
+    bed_in = bed.SHARED_BED_IN
+    proc = bed.start_lammps(bed_in, tmp_path, lmp) if lmp is not None and bed_in.is_file() else None
+    try:
+        ours = bed.run_fesed()
+    except BaseException:
+        if proc is not None:
+            proc.kill()
+            proc.wait()
+        raise
+    if proc is not None:
+        ref, source = bed.finish_lammps(proc), "lmp, live"
+        for key in ("particles", "solid_fraction", "mean_contacts"):
+            assert ref[key] == committed[key], f"live LAMMPS {key} {ref[key]} != committed {committed[key]}"
     else:
-        assert ref["scene"]["nx"] == bed.NX and ref["scene"]["youngs_modulus"] == bed.YOUNG
+        ref, source = committed, "tests/dem/lammps_hertz_bed_reference.json"
     assert ours["particles"] == ref["particles"] == bed.NX * (bed.NY + 1) * bed.NZ
     assert ours["bed_top_over_d"] > 22.0, "the slab 5 d < y < 20 d is not inside the settled bed"
     report = (f"fesed phi={ours['solid_fraction']:.4f} cn={ours['mean_contacts']:.3f}; "

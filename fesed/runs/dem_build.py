@@ -101,6 +101,10 @@ def make_dem(part: DemPart, engine: ModuleType | None = None, particles: dict | 
         kt=c.kt,
         tangential_damping_ratio=c.tangential_damping_ratio,
         wall_friction=c.wall_friction,
+        law=c.law,
+        youngs_modulus=c.youngs_modulus,
+        poisson_ratio=c.poisson_ratio,
+        impact_speed=c.impact_speed,
     )
     walls = [eng.PlaneWall(point=w.point, normal=w.normal) for w in part.walls]  # PlaneWall normalises
     if needs_buoyancy_force(part):

@@ -31,7 +31,7 @@ def resolve_defaults(scene):
             scene = dataclasses.replace(scene, sheetflow=dataclasses.replace(scene.sheetflow,
                                                                              sample_every=every))
     contact, dem = scene.contact, scene.dem
-    if contact.kt is None:
+    if contact.kt is None and contact.kn is not None:
         contact = dataclasses.replace(contact, kt=2.0 / 7.0 * contact.kn)  # LAMMPS' default for kt = NULL
     if contact.wall_friction is None:
         contact = dataclasses.replace(contact, wall_friction=contact.friction)

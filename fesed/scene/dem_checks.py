@@ -20,7 +20,7 @@ def check_dem(scene, sound: bool = True) -> list[str]:
     """The DEM checks of a scene with particles, one message per problem. ``sound``: the scene's other
     tables passed their checks; the particle checks need a sound scene, box and walls, and the time step
     particles with a finite mass and contact time, so each stage runs only when the earlier ones passed."""
-    errs = _check_domain(scene) + _check_walls(scene) + _check_friction(scene)
+    errs = _check_domain(scene) + _check_walls(scene) + _check_friction(scene) + _check_contact_law(scene)
     if sound and not errs:
         errs = _check_particles(scene)
     if sound and not errs:
@@ -50,6 +50,28 @@ def check_initial_state(scene) -> list[str]:
 #: spring is stretched mu kn/kt = 3.5 mu normal overlaps, 35 at mu = 10, which no collision reaches: larger
 #: values act exactly as mu = 10 (no slip) and are most likely a slip of the keyboard
 FRICTION_MAX = 10.0
+
+
+def _check_contact_law(scene) -> list[str]:
+    """Each law's own keys: kn (and kt) for the linear law; youngs_modulus and impact_speed for
+    hertz-mindlin, whose stiffnesses follow from E and nu."""
+    c = scene.contact
+    if c.law == "linear":
+        return [] if c.kn is not None else [
+            "missing required key 'contact.kn' of the linear law (contact.law = \"linear\", the default): "
+            "normal spring stiffness (units: N/m), allowed (0, inf); or set contact.law = \"hertz-mindlin\""]
+    errs = [f"missing required key 'contact.{key}' of contact.law = \"hertz-mindlin\": {what}"
+            for key, what in (("youngs_modulus", "Young's modulus (units: Pa), allowed (0, inf)"),
+                              ("impact_speed", "the impact speed at which the restitution holds (units: m/s), "
+                                               "allowed (0, inf)")) if getattr(c, key) is None]
+    errs += [f'contact.{key} = {fmt(getattr(c, key))} N/m belongs to the linear law: contact.law = '
+             f'"hertz-mindlin" takes its stiffnesses from contact.youngs_modulus and contact.poisson_ratio; '
+             f'remove contact.{key}' for key in ("kn", "kt") if getattr(c, key) is not None
+             and (key == "kn" or c.kn is None)]  # (a given kn also resolved kt to 2/7 kn)
+    if scene.particles.bed is not None:
+        errs.append('contact.law = "hertz-mindlin" with [particles.bed]: the sheet-flow bed is settled with the '
+                    'linear law (fesed.sheetflow.bed); use contact.law = "linear" there')
+    return errs
 
 
 def _check_friction(scene) -> list[str]:
@@ -90,7 +112,12 @@ def _check_grain_numbers(scene) -> list[str]:
         return errs
     pop = population(scene.particles)
     t_c = scene_contact_time(scene)
-    if not 0.0 < t_c < math.inf:
+    if not 0.0 < t_c < math.inf and scene.contact.law == "hertz-mindlin":
+        errs.append(f"contact.youngs_modulus = {fmt(scene.contact.youngs_modulus)} Pa with the lightest "
+                    f"pair's effective mass m_eff = {fmt(pop.m_eff)} kg gives a contact time t_c = "
+                    f"{fmt(t_c)} s, not a positive finite number: give contact.youngs_modulus in Pa and "
+                    "contact.impact_speed in m/s")
+    elif not 0.0 < t_c < math.inf:
         errs.append(f"contact.kn = {fmt(scene.contact.kn)} N/m with the lightest pair's effective mass "
                     f"m_eff = {fmt(pop.m_eff)} kg gives a contact time t_c = pi sqrt(m_eff/kn) / sqrt(1 - "
                     f"zeta^2) = {fmt(t_c)} s, not a positive finite number (kn / m_eff = "
@@ -358,7 +385,10 @@ def _check_time(scene) -> list[str]:
                 Interval(0.0, t_c / k, lo_open=True),
                 "s",
                 f"it must not exceed t_c/{k:g}, where t_c = {fmt(t_c)} s is the contact time "
-                f"of the lightest pair (contact.kn, contact.restitution, particle mass)"
+                f"of the lightest pair ("
+                + ("contact.youngs_modulus, poisson_ratio, restitution at contact.impact_speed"
+                   if scene.contact.law == "hertz-mindlin" else "contact.kn, contact.restitution")
+                + ", particle mass)"
                 + ("; t_c/10 with dem.predict_velocity = false" if scene.dem.predict_velocity else ""),
             )
         )

@@ -69,8 +69,19 @@ def population(p: Particles, domain: Domain | None = None) -> Population:
 
 
 def scene_contact_time(scene) -> float:
-    """Contact time (s) of the lightest pair (m_eff = m_min / 2), the one that limits the time step."""
-    return contact_time(scene.contact.kn, population(scene.particles).m_eff, scene.contact.restitution)
+    """Contact time (s) of the lightest pair (m_eff = m_min / 2), the one that limits the time step.
+
+    Linear law: pi / (omega_0 sqrt(1 - zeta^2)) (fesed.dem.params.contact_time). Hertz-Mindlin: the head-on
+    collision at contact.impact_speed v, t_c = T_c(beta(e)) delta_0 / v with delta_0 = (15 m_eff v^2 /
+    (16 E* sqrt(R*)))^(2/5), R* = d_min / 4 (fesed.dem.hertz.contact_time; undamped 2.868 (m_eff^2 /
+    (R* E*^2 v))^(1/5)): the same function as the engine's guard."""
+    c, pop = scene.contact, population(scene.particles)
+    if c.law == "hertz-mindlin":
+        from fesed.dem import hertz
+
+        e_star = hertz.effective_modulus(c.youngs_modulus, c.poisson_ratio)
+        return hertz.contact_time(e_star, pop.d_min / 4.0, pop.m_eff, c.restitution, c.impact_speed)
+    return contact_time(c.kn, pop.m_eff, c.restitution)
 
 
 def effective_gravity(scene, density: float) -> np.ndarray:

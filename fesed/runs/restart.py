@@ -99,6 +99,18 @@ def _text(v: Any) -> str:
 _ABSENT = object()
 
 
+def _checkpointed_scene(raw: dict) -> dict[str, Any]:
+    """The checkpointed run's scene, flat, read again with today's defaults: a key added to fesed after
+    the checkpoint was written takes its default there (the physics the run had), so that only keys the
+    two scenes set differently count. As written where it no longer loads (e.g. a plugin's name)."""
+    from fesed.scene.tables import scene_from_dict
+
+    try:
+        return _flat(scene_from_dict(raw, "the checkpointed scene").to_dict())
+    except Exception:
+        return _flat(raw)
+
+
 def check_restart(restart, scene, ranks: int = 1) -> list[str]:
     """Problems of continuing ``restart`` (a fesed.runs.checkpoint.Restart) with the scene ``scene`` (its scene.toml with the --set
     overrides) on ``ranks`` MPI ranks: a key that changes the physics, an end time before the checkpoint, a
@@ -114,7 +126,7 @@ def check_restart(restart, scene, ranks: int = 1) -> list[str]:
         what = "particles are split into {} slab(s)" if scene.kind != "fluid" else "mesh is split into {} parts"
         errs.append(f"the checkpoint {restart.path} was written by {saved} MPI rank(s), this run has "
                     f"{ranks}: its {what.format(saved)}; restart it with {how}")
-    old, new = _flat(meta["scene"]), _flat(scene.to_dict())
+    old, new = _checkpointed_scene(meta["scene"]), _flat(scene.to_dict())
     allowed = RESTART_KEYS + STEP_KEYS
     for key in sorted(set(old) | set(new)):
         a, b = old.get(key, _ABSENT), new.get(key, _ABSENT)

@@ -56,8 +56,15 @@ for name, args in CASES.items():
             ok = sa[key] == sb[key]
             same &= ok
             compared.append(f"summary.{key}")
-    ma_, mb_ = sa.get("measurements", {}), sb.get("measurements", {})
-    num = {k: v for k, v in ma_.items() if isinstance(v, (int, float)) and "wall" not in k and "time" not in k}
+    def flat(tree, prefix=""):
+        if isinstance(tree, dict):
+            return {k2: v2 for k, v in tree.items() for k2, v2 in flat(v, f"{prefix}.{k}").items()}
+        return {prefix: tree}
+
+    ma_, mb_ = flat(sa.get("measurements", {})), flat(sb.get("measurements", {}))
+    # the physics measured, not the machine: wall times and speeds differ run to run
+    num = {k: v for k, v in ma_.items() if isinstance(v, (int, float)) and not isinstance(v, bool)
+           and not any(w in k for w in ("wall", "per_s", "timing", "speed_"))}
     ok = all(mb_.get(k) == v for k, v in num.items())
     same &= ok
     compared.append(f"{len(num)} measurements")

@@ -121,11 +121,11 @@ def write_reference(bed_in: Path, lmp="lmp") -> Path:
     import tempfile
 
     sys.path.insert(0, str(HERE))
-    import lammps_tangential_cases as lt
+    import lammps_runs
 
     with tempfile.TemporaryDirectory() as tmp:
         res = run_lammps(bed_in, Path(tmp), lmp)
-    res.update({"lammps": lt.lammps_version(lmp), "made_by": "tests/dem/lammps_hertz_bed.py",
+    res.update({"lammps": lammps_runs.lammps_version(lmp), "made_by": "tests/dem/lammps_hertz_bed.py",
                 "scene": {"nx": NX, "ny": NY, "nz": NZ, "nsettle": NSETTLE, "npacked": NPACKED,
                           "youngs_modulus": YOUNG, "poisson_ratio": POISSON, "restitution": RESTITUTION,
                           "impact_speed": V_REF, "friction": FRICTION, "dt": DT}})

@@ -22,14 +22,13 @@ no case starts touching with a tangential speed that large (see lammps_tangentia
 """
 from __future__ import annotations
 
-import json
 import math
-import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import numpy as np
+
+import lammps_runs as runs
 
 HERE = Path(__file__).resolve().parent
 REFERENCE = HERE / "lammps_tangential_reference.json"
@@ -119,90 +118,42 @@ def fesed_scene_dict(c):
         contact["kt"] = c["kt"]
     if c["mu_wall"] != c["mu"]:
         contact["wall_friction"] = c["mu_wall"]
-    raw = {
-        "name": c["name"],
-        "run": {"t_end": c["steps"] * DT, "output_every": c["steps"] * DT, "progress": False},
-        "domain": {"lo": [-4 * D, -4 * D, -4 * D], "hi": [60 * D, 4 * D, 4 * D]},
-        "contact": contact,
-        "dem": {"dt": DT, "skin": 0.2 * D, "predict_velocity": False},
-        "particles": {"list": [{"position": list(g["x"]), "velocity": list(g["v"]), "omega": list(g["omega"]),
-                                "diameter": g["d"], "density": g["rho"]} for g in c["grains"]]},
-        "body": {"gravity": [0.0, -c["gravity"], 0.0]},
-    }
-    if c["kind"] == "wall":
-        raw["walls"] = [{"point": [0.0, 0.0, 0.0], "normal": [0.0, 1.0, 0.0]}]
-    return raw
+    return runs.scene_dict(c, contact, D, DT)
 
 
 def build_fesed(c, via="scene"):
     """fesed's DEM for case c, built from a scene ("scene") or straight from the engine ("engine",
     ContactParams with kt and wall friction left to the engine's defaults where the case leaves them)."""
-    from fesed.dem import DEM, ContactParams, PlaneWall
+    from fesed.dem import ContactParams
 
     if via == "scene":
-        from fesed.runs.dem_only import build_dem
-        from fesed.scene.tables import scene_from_dict
-
-        return build_dem(scene_from_dict(fesed_scene_dict(c)))
-    gs = c["grains"]
+        return runs.scene_dem(fesed_scene_dict(c))
     contact = ContactParams(KN, E, c["mu"], kt=c["kt"], tangential_damping_ratio=c["ratio"],
                             wall_friction=None if c["mu_wall"] == c["mu"] else c["mu_wall"])
-    walls = [PlaneWall((0, 0, 0), (0, 1, 0))] if c["kind"] == "wall" else []
-    with warnings.catch_warnings():
-        # dt = t_c/27 for the unequal pair's lightest-pair estimate (m_eff = m_min/2): still far inside
-        # the t_c/10 limit, and LAMMPS integrates the same steps
-        warnings.filterwarnings("ignore", message="DEM time step")
-        return DEM([g["x"] for g in gs], [g["d"] / 2 for g in gs], [g["rho"] for g in gs], (-4 * D,) * 3,
-                   (60 * D, 4 * D, 4 * D), contact=contact, dt=DT, skin=0.2 * D, walls=walls,
-                   gravity=(0.0, -c["gravity"], 0.0), v=[g["v"] for g in gs], omega=[g["omega"] for g in gs],
-                   predict_velocity=False)
+    return runs.engine_dem(c, contact, D, DT)
 
 
 def fesed_pair_history_force(dem, c):
     """The tangential force on grain 1 from its stored history, as LAMMPS's pair single() (compute
     pair/local p1 p2 p3) evaluates it: -(kt xi + m_eff gamma_t v_t) at the end-of-step velocities, cut
     to Coulomb's limit (to zero where the history is zero). Zero when the pair does not touch."""
-    x, v, w, r = dem.x, dem.v, dem.omega, dem.radius
-    delta = x[0] - x[1]
-    dist = math.sqrt(delta @ delta)
-    if dist >= r[0] + r[1]:
+    state = runs.pair_state(dem)
+    if state is None:
         return np.zeros(3)
-    start, nbr = dem._start, dem._nbr
-    k = next(k for k in range(start[0], start[2]) if start[0] <= k < start[1] and nbr[k] == 1
-             or start[1] <= k < start[2] and nbr[k] == 0)
-    xi = dem._shear[k] * (1.0 if k < start[1] else -1.0)  # history of row 0 against 1
+    xi, n, overlap, vr, vt = state
     ct = dem.contact
-    n = delta / dist
     meff = pair_meff(c)
     gamma_n = 2 * damping_ratio(E) * math.sqrt(KN * meff)
-    vr = v[0] - v[1]
-    vt = vr - (vr @ n) * n - np.cross(r[0] * w[0] + r[1] * w[1], n)
     ft = -(ct.kt_value * xi + ct.tangential_damping_ratio * gamma_n * vt)
-    fn = KN * (r[0] + r[1] - dist) - gamma_n * (vr @ n)
-    fs, fmax = math.sqrt(ft @ ft), ct.friction * abs(fn)
-    if fs > fmax:
-        ft = ft * (fmax / fs) if math.sqrt(xi @ xi) != 0.0 else np.zeros(3)
-    return ft
+    fn = KN * overlap - gamma_n * (vr @ n)
+    return runs.coulomb_cut(ft, fn, ct.friction, xi)
 
 
 def run_fesed(c, via="scene", every=None):
     """Trajectory samples every `every` (default c['every']) steps: dict of arrays step (S,), x, v, omega,
     f, torque (S, N, 3), ft_hist (S, 3) (pair cases), wall_hist (S, 3) (wall cases: the stored spring)."""
-    dem = build_fesed(c, via)
-    every = every or c["every"]
-    out = {k: [] for k in ("step", "x", "v", "omega", "f", "torque", "ft_hist", "wall_hist")}
-    for s in range(0, c["steps"] + 1, every):
-        if s:
-            dem.run(every)
-        out["step"].append(s)
-        for key, arr in (("x", dem.x), ("v", dem.v), ("omega", dem.omega), ("f", dem.force),
-                         ("torque", dem.torque)):
-            out[key].append(np.array(arr))
-        if c["kind"] == "pair":
-            out["ft_hist"].append(fesed_pair_history_force(dem, c))
-        else:
-            out["wall_hist"].append(np.array(dem._wall_shear[0, 0]))
-    return {k: np.array(v) for k, v in out.items() if len(v)}
+    return runs.sample_fesed(build_fesed(c, via), c, every or c["every"], fesed_pair_history_force,
+                             wall_history=True)
 
 
 # ---------------------------------------------------------------------------------------- LAMMPS
@@ -213,103 +164,22 @@ def lammps_input(c, dump, local):
     kt = "NULL" if c["kt"] is None else repr(c["kt"])
     gt = repr(c["ratio"] * gn)
     damp = 1 if c["ratio"] > 0 else 0
-    lines = [
-        "units si", "atom_style sphere", "dimension 3", "boundary f f f", "newton off",
-        "comm_modify vel yes",
-        f"region box block {-4 * D!r} {60 * D!r} {-4 * D!r} {4 * D!r} {-4 * D!r} {4 * D!r} units box",
-        "create_box 1 box",
-    ]
-    for i, g in enumerate(c["grains"], start=1):
-        lines += [f"create_atoms 1 single {g['x'][0]!r} {g['x'][1]!r} {g['x'][2]!r} units box",
-                  f"set atom {i} diameter {g['d']!r}", f"set atom {i} density {g['rho']!r}",
-                  f"set atom {i} vx {g['v'][0]!r} vy {g['v'][1]!r} vz {g['v'][2]!r}",
-                  f"set atom {i} omega {g['omega'][0]!r} {g['omega'][1]!r} {g['omega'][2]!r}"]
-    # the wall case has no pairs, but the pair style gives the neighbour list that atom_style sphere needs
-    lines += [f"pair_style gran/hooke/history {KN!r} {kt} {gn!r} {gt} {c['mu']!r} {damp}",
-              "pair_coeff * *"]
-    every = c["every"]
-    if c["kind"] == "pair":
-        lines += ["compute pl all pair/local p1 p2 p3 p4", "compute pid all property/local patom1 patom2",
-                  f"dump loc all local {every} {local} c_pid[1] c_pid[2] c_pl[1] c_pl[2] c_pl[3] c_pl[4]",
-                  "dump_modify loc format float %.17g"]
-    else:
-        lines += [f"fix wall all wall/gran hooke/history {KN!r} {kt} {gn!r} {gt} {c['mu_wall']!r} {damp} "
-                  "yplane 0.0 NULL"]
-    if c["gravity"]:
-        lines.append(f"fix grav all gravity {c['gravity']!r} vector 0 -1 0")
-    lines += [
-        "fix nve all nve/sphere", f"neighbor {0.2 * D!r} bin", "neigh_modify delay 0 every 1 check yes",
-        f"timestep {DT!r}",
-        f"dump traj all custom {every} {dump} id x y z vx vy vz omegax omegay omegaz fx fy fz tqx tqy tqz",
-        "dump_modify traj sort id format float %.17g", "thermo 0", f"run {c['steps']}",
-    ]
-    return "\n".join(lines) + "\n"
-
-
-def _read_dump(path, nrows_of):
-    """Blocks of a LAMMPS dump: list of (step, rows as float arrays)."""
-    lines = Path(path).read_text().splitlines()
-    blocks, i = [], 0
-    while i < len(lines):
-        assert lines[i].startswith("ITEM: TIMESTEP"), lines[i]
-        step = int(lines[i + 1])
-        n = int(lines[i + 3])
-        head = next(j for j in range(i + 4, len(lines)) if lines[j].startswith("ITEM: ATOMS")
-                    or lines[j].startswith("ITEM: ENTRIES"))
-        rows = [list(map(float, ln.split())) for ln in lines[head + 1: head + 1 + n]]
-        blocks.append((step, np.array(rows, dtype=float).reshape(n, -1) if n else np.zeros((0, 0))))
-        i = head + 1 + n
-    return blocks
+    return runs.lammps_input(c, dump, local, "hooke/history", f"{KN!r} {kt} {gn!r} {gt}", damp, D, DT)
 
 
 def run_lammps(c, workdir, lmp="lmp"):
     """Run LAMMPS on case c in workdir; the same dict of arrays as run_fesed (ft_hist: pair/local's
     history force on grain 1, zero when not touching; no wall_hist: fix wall/gran does not output it)."""
-    workdir = Path(workdir)
-    workdir.mkdir(parents=True, exist_ok=True)
-    dump, local = workdir / f"{c['name']}.dump", workdir / f"{c['name']}.local"
-    (workdir / "in.lmp").write_text(lammps_input(c, dump.name, local.name))
-    subprocess.run([lmp, "-in", "in.lmp", "-log", "none", "-screen", "none", "-nocite"], cwd=workdir,
-                   check=True, timeout=60)
-    out = {k: [] for k in ("step", "x", "v", "omega", "f", "torque")}
-    for step, rows in _read_dump(dump, None):
-        out["step"].append(step)
-        for key, cols in (("x", slice(1, 4)), ("v", slice(4, 7)), ("omega", slice(7, 10)),
-                          ("f", slice(10, 13)), ("torque", slice(13, 16))):
-            out[key].append(rows[:, cols])
-    res = {k: np.array(v) for k, v in out.items()}
-    if c["kind"] == "pair":
-        ft = []
-        for _, rows in _read_dump(local, None):
-            if len(rows) == 0:
-                ft.append(np.zeros(3))
-                continue
-            (a, _b, f1, f2, f3, _fs), = rows
-            ft.append(np.array([f1, f2, f3]) * (1.0 if a == 1 else -1.0))
-        res["ft_hist"] = np.array(ft)
-    return res
-
-
-def lammps_version(lmp="lmp"):
-    text = subprocess.run([lmp, "-h"], capture_output=True, text=True, timeout=30).stdout
-    return next(ln.strip() for ln in text.splitlines() if ln.startswith("Large-scale"))
+    return runs.run_lammps(c, workdir, lammps_input, lmp)
 
 
 def write_reference(lmp="lmp", workdir=None):
-    import tempfile
-
-    ref = {"lammps": lammps_version(lmp), "made_by": "tests/dem/lammps_tangential_cases.py", "cases": {}}
-    with tempfile.TemporaryDirectory() as tmp:
-        for c in CASES:
-            res = run_lammps(c, Path(workdir or tmp) / c["name"], lmp)
-            ref["cases"][c["name"]] = {k: v.tolist() for k, v in res.items()}
-    REFERENCE.write_text(json.dumps(ref, separators=(",", ":")) + "\n")
-    return REFERENCE
+    return runs.write_reference(REFERENCE, "tests/dem/lammps_tangential_cases.py", CASES, run_lammps, lmp,
+                                workdir)
 
 
 def load_reference(name):
-    ref = json.loads(REFERENCE.read_text())
-    return {k: np.array(v) for k, v in ref["cases"][name].items()}
+    return runs.load_reference(REFERENCE, name)
 
 
 if __name__ == "__main__":

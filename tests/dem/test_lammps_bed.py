@@ -12,6 +12,8 @@ import importlib.util
 import json
 from pathlib import Path
 
+import lammps_runs as runs
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 NX, NY, NZ = 10, 30, 10
@@ -30,13 +32,7 @@ def test_settled_bed_matches_lammps():
     bench = _bench()
     # LAMMPS (one core) runs in a subprocess while fesed runs here.
     proc = bench.start_lammps(NX, NY, NZ, NSETTLE, NPACKED)
-    try:
-        ours = bench.run_fesed(NX, NY, NZ, NSETTLE, NPACKED, threads=1)
-    except BaseException:
-        if proc is not None:
-            proc.kill()
-            proc.wait()
-        raise
+    ours = runs.run_beside(proc, lambda: bench.run_fesed(NX, NY, NZ, NSETTLE, NPACKED, threads=1))
     if proc is not None:
         ref, source = bench.finish_lammps(proc), "lmp via run-bed.sh"
     else:
@@ -47,9 +43,4 @@ def test_settled_bed_matches_lammps():
     assert ours["particles"] == ref["particles"] == NX * (NY + 1) * NZ
     top = ours["scene"]["bed_top_over_d"]
     assert top > 22.0, f"settled bed top at {top:.1f} d: slab 5 d < y < 20 d is not inside the bed"
-    report = (f"fesed phi={ours['solid_fraction']:.4f} cn={ours['mean_contacts']:.3f}; "
-              f"LAMMPS ({source}) phi={ref['solid_fraction']:.4f} cn={ref['mean_contacts']:.3f}")
-    print(report)
-    for key in ("solid_fraction", "mean_contacts"):
-        rel = abs(ours[key] - ref[key]) / ref[key]
-        assert rel <= TOL, f"{key} differs by {100 * rel:.1f} % (> {100 * TOL:.0f} %): {report}"
+    runs.assert_bed_agrees(ours, ref, source, TOL)

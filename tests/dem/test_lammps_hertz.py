@@ -29,9 +29,8 @@ import pytest
 
 import lammps_hertz_bed as bed
 import lammps_hertz_cases as cases
+import lammps_runs as runs
 
-TOL = 1e-9
-QUANTITIES = ("x", "v", "omega", "f", "torque", "ft_hist")
 NAMES = [c["name"] for c in cases.CASES]
 
 
@@ -132,34 +131,15 @@ def test_head_on_damped_restitution(e, speed_factor):
 # ------------------------------------------------------------------------------------- pairs vs LAMMPS
 @pytest.fixture(scope="module")
 def live_lammps(tmp_path_factory, lmp):
-    if lmp is None:
-        pytest.skip("LAMMPS (`lmp`) is not on PATH "
-                    "(test_hertz_matches_committed_lammps_reference still runs)")
-    done = {}
-
-    def get(name):
-        if name not in done:
-            done[name] = cases.run_lammps(cases.case(name), tmp_path_factory.mktemp(name), lmp)
-        return done[name]
-
-    return get
+    return runs.live_runner(cases, tmp_path_factory, lmp, "test_hertz_matches_committed_lammps_reference")
 
 
 def assert_same_trajectory(ours, ref, name):
-    assert np.array_equal(ours["step"], ref["step"])
     # a quantity LAMMPS has identically zero (the head-on case's spin and tangential force) is compared
     # on the scale of the one it derives from
-    floor = {"x": 0.0, "v": 0.0, "f": 0.0, "omega": np.abs(ref["v"]).max() / cases.D,
-             "torque": np.abs(ref["f"]).max() * cases.D, "ft_hist": np.abs(ref["f"]).max()}
-    report = []
-    for key in QUANTITIES:
-        if key not in ref:
-            continue
-        scale = max(np.abs(ref[key]).max(), floor[key])
-        err = np.abs(ours[key] - ref[key]).max() / scale
-        report.append(f"{key} {err:.1e}")
-        assert err <= TOL, f"{name}: {key} differs from LAMMPS by {err:.2e} of its largest value {scale:.3e}"
-    print(name, ", ".join(report))
+    floor = {"omega": np.abs(ref["v"]).max() / cases.D, "torque": np.abs(ref["f"]).max() * cases.D,
+             "ft_hist": np.abs(ref["f"]).max()}
+    runs.assert_same_trajectory(ours, ref, name, floor)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -205,13 +185,7 @@ def test_hertz_bed_matches_lammps(lmp, tmp_path):
     assert committed["scene"]["nx"] == bed.NX and committed["scene"]["youngs_modulus"] == bed.YOUNG
     bed_in = bed.SHARED_BED_IN
     proc = bed.start_lammps(bed_in, tmp_path, lmp) if lmp is not None and bed_in.is_file() else None
-    try:
-        ours = bed.run_fesed()
-    except BaseException:
-        if proc is not None:
-            proc.kill()
-            proc.wait()
-        raise
+    ours = runs.run_beside(proc, bed.run_fesed)
     if proc is not None:
         ref, source = bed.finish_lammps(proc), "lmp, live"
         for key in ("particles", "solid_fraction", "mean_contacts"):
@@ -220,9 +194,4 @@ def test_hertz_bed_matches_lammps(lmp, tmp_path):
         ref, source = committed, "tests/dem/lammps_hertz_bed_reference.json"
     assert ours["particles"] == ref["particles"] == bed.NX * (bed.NY + 1) * bed.NZ
     assert ours["bed_top_over_d"] > 22.0, "the slab 5 d < y < 20 d is not inside the settled bed"
-    report = (f"fesed phi={ours['solid_fraction']:.4f} cn={ours['mean_contacts']:.3f}; "
-              f"LAMMPS ({source}) phi={ref['solid_fraction']:.4f} cn={ref['mean_contacts']:.3f}")
-    print(report)
-    for key in ("solid_fraction", "mean_contacts"):
-        rel = abs(ours[key] - ref[key]) / ref[key]
-        assert rel <= 0.03, f"{key} differs by {100 * rel:.1f} % (> 3 %): {report}"
+    runs.assert_bed_agrees(ours, ref, source, 0.03)

@@ -23,10 +23,9 @@ import math
 import numpy as np
 import pytest
 
+import lammps_runs as runs
 import lammps_tangential_cases as cases
 
-TOL = 1e-9
-QUANTITIES = ("x", "v", "omega", "f", "torque", "ft_hist")
 NAMES = [c["name"] for c in cases.CASES]
 # each case built from a scene and straight from the engine, except where a scene cannot hold it
 BUILDS = [(c["name"], via) for c in cases.CASES for via in ("scene", "engine") if via == "engine"
@@ -36,30 +35,10 @@ BUILDS = [(c["name"], via) for c in cases.CASES for via in ("scene", "engine") i
 @pytest.fixture(scope="module")
 def live_lammps(tmp_path_factory, lmp):
     """Case name -> LAMMPS's trajectory, run on first use; skips where `lmp` is absent."""
-    if lmp is None:
-        pytest.skip("LAMMPS (`lmp`) is not on PATH: the live comparison needs it "
-                    "(test_tangential_matches_committed_lammps_reference still runs)")
-    done = {}
-
-    def get(name):
-        if name not in done:
-            done[name] = cases.run_lammps(cases.case(name), tmp_path_factory.mktemp(name), lmp)
-        return done[name]
-
-    return get
+    return runs.live_runner(cases, tmp_path_factory, lmp, "test_tangential_matches_committed_lammps_reference")
 
 
-def assert_same_trajectory(ours, ref, name):
-    assert np.array_equal(ours["step"], ref["step"])
-    report = []
-    for key in QUANTITIES:
-        if key not in ref:
-            continue
-        scale = np.abs(ref[key]).max()
-        err = np.abs(ours[key] - ref[key]).max() / scale
-        report.append(f"{key} {err:.1e}")
-        assert err <= TOL, f"{name}: {key} differs from LAMMPS by {err:.2e} of its largest value {scale:.3e}"
-    print(name, ", ".join(report))
+assert_same_trajectory = runs.assert_same_trajectory
 
 
 @pytest.mark.parametrize("name, via", BUILDS)

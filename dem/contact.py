@@ -101,6 +101,21 @@ NFIELD = 25
 _GATHERED = 16  # fields _DX.._SZ are the law's inputs
 
 
+@numba.njit(inline="always", **FAST)
+def _store_torque_history(S, q, ri, rj, tx, ty, tz, s0, s1, s2):
+    """Write back entry q's torques -r_i t, -r_j t (t = n x F_t [N]) and its updated tangential
+    displacement (s0, s1, s2) [m], shared by the laws with a tangential spring."""
+    S[_TIX + q] = -ri * tx
+    S[_TIY + q] = -ri * ty
+    S[_TIZ + q] = -ri * tz
+    S[_TJX + q] = -rj * tx
+    S[_TJY + q] = -rj * ty
+    S[_TJZ + q] = -rj * tz
+    S[_SX + q] = s0
+    S[_SY + q] = s1
+    S[_SZ + q] = s2
+
+
 @numba.njit(**FAST)
 def _block_law_tangential(S, kn, kt, kt_inv, ratio_t, mu, dt):
     for q in range(BLOCK):
@@ -117,15 +132,7 @@ def _block_law_tangential(S, kn, kt, kt_inv, ratio_t, mu, dt):
         S[_FZ + q] = fz
         ri = S[_RI + q]
         rj = S[_RJ + q]
-        S[_TIX + q] = -ri * tx
-        S[_TIY + q] = -ri * ty
-        S[_TIZ + q] = -ri * tz
-        S[_TJX + q] = -rj * tx
-        S[_TJY + q] = -rj * ty
-        S[_TJZ + q] = -rj * tz
-        S[_SX + q] = s0
-        S[_SY + q] = s1
-        S[_SZ + q] = s2
+        _store_torque_history(S, q, ri, rj, tx, ty, tz, s0, s1, s2)
 
 
 @numba.njit(**FAST)
@@ -167,15 +174,7 @@ def _block_law_hertz(S, kn, kt, ratio_t, mu, dt, tangential):
         S[_FY + q] = fy
         S[_FZ + q] = fz
         if tangential:
-            S[_TIX + q] = -ri * tx
-            S[_TIY + q] = -ri * ty
-            S[_TIZ + q] = -ri * tz
-            S[_TJX + q] = -rj * tx
-            S[_TJY + q] = -rj * ty
-            S[_TJZ + q] = -rj * tz
-            S[_SX + q] = s0
-            S[_SY + q] = s1
-            S[_SZ + q] = s2
+            _store_torque_history(S, q, ri, rj, tx, ty, tz, s0, s1, s2)
 
 
 @numba.njit(**FAST)

@@ -35,7 +35,7 @@ import os
 import sys
 
 from fesed import __version__, parallel
-from fesed.plugins import PluginError, load_plugin
+from fesed.plugins import PluginError, load_plugin, recorded_plugins
 from fesed.output.summary import format_check
 from fesed.runs.command import (DEFAULT_SCENE, EXIT_INTERRUPTED, EXIT_INVALID, EXIT_OK, QUIET, VERBOSE, NORMAL,
                                 checkpoint_interval, cmd_run, print_error)
@@ -243,7 +243,10 @@ def main(argv: list[str] | None = None) -> int:
 def _main(args: argparse.Namespace) -> int:
     comm = _mpi_setup()
     try:
-        for spec in getattr(args, "plugin", None) or ():  # before the scene is read: its names validate
+        specs = list(getattr(args, "plugin", None) or ())
+        if not specs and getattr(args, "restart", None):  # the restarted run's own plugins
+            specs = recorded_plugins(args.restart)
+        for spec in specs:  # before the scene is read: its names validate
             try:
                 load_plugin(spec)
             except PluginError as e:

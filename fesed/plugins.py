@@ -10,12 +10,14 @@ A plugin is a Python file (or an importable module name) that registers what a s
   the channel: ``fesed.fluid.sgs_models.register_closure`` (``fluid.channel.sgs.model``).
 
 Plugins are loaded before the scene is read, so its names validate against the registries; under mpirun
-every rank loads them. A restart needs the same plugins (the scene names what they registered).
+every rank loads them. A run records its plugins in ``OUT/plugins.json`` (files by absolute path), and
+``fesed run --restart OUT`` loads them again unless ``--plugin`` is given.
 """
 from __future__ import annotations
 
 import importlib
 import importlib.util
+import json
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -55,4 +57,23 @@ def load_plugin(spec: str | Path) -> ModuleType:
         raise PluginError(f"--plugin {text}: {type(e).__name__} while loading it: {e}") from e
 
 
-__all__ = ["PluginError", "load_plugin"]
+PLUGINS_FILE = "plugins.json"
+
+
+def record_plugins(run_dir: Path, specs) -> None:
+    """Write ``run_dir/plugins.json``: the plugins of the run, files by absolute path."""
+    names = [str(Path(s).resolve()) if str(s).endswith(".py") or Path(s).exists() else str(s) for s in specs]
+    (Path(run_dir) / PLUGINS_FILE).write_text(json.dumps(names, indent=1) + "\n")
+
+
+def recorded_plugins(run_dir: str | Path) -> list[str]:
+    """The plugins a run in ``run_dir`` recorded (none: [])."""
+    path = Path(run_dir) / PLUGINS_FILE
+    try:
+        names = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return []
+    return [str(n) for n in names] if isinstance(names, list) else []
+
+
+__all__ = ["PLUGINS_FILE", "PluginError", "load_plugin", "record_plugins", "recorded_plugins"]

@@ -28,6 +28,7 @@ from fesed.runs.control import RunIOError
 from fesed.runs.dispatch import RunFailed, check_outside_policy, run_scene, summary_text
 from fesed.runs.lock import OutputDirError, lock_folder
 from fesed.runs.out_dir import check_name_lengths, check_writable, claim_out_dir
+from fesed.plugins import record_plugins
 from fesed.runs.petsc_options import format_options, petsc_options
 from fesed.runs.plan import plan_run, run_step
 from fesed.runs.thermo import AUTO
@@ -197,6 +198,8 @@ def _run_locked(scene, out_dir: Path, restart, every, keep, args: argparse.Names
     if petsc:
         _say(args, f"fesed: PETSc options: {format_options(petsc)}", VERBOSE)
     comm = parallel.world()
+    if getattr(args, "plugin", None):  # for --restart (fesed.plugins)
+        parallel.on_root(comm, record_plugins, out_dir, args.plugin)
     # (under mpirun: DEM-only scenes: slab-decomposed DEM; fluid-only scenes: DOLFINx's mesh; coupled 1DV
     # column: the column on every rank, the DEM in slabs; coupled channel: mesh and DEM in the same x slabs)
     if restart is not None:

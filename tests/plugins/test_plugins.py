@@ -108,3 +108,24 @@ def test_load_plugin_from_python_registers(tmp_path):
     assert "push_x" in MOMENTUM_TERMS
     with pytest.raises(fesed.plugins.PluginError, match="no such file"):
         fesed.load_plugin(tmp_path / "absent.py")
+
+
+def test_a_restart_loads_the_runs_own_plugins(tmp_path):
+    scene = tmp_path / "col.toml"
+    scene.write_text(COLUMN.replace("t_end = 4.0", "t_end = 2.0"))
+    first = _fesed("run", str(scene), "--plugin", PLUGIN, "--out", "run", "--no-progress",
+                   "--checkpoint-every", "1.0", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    assert json.loads((tmp_path / "run" / "plugins.json").read_text()) == [str(Path(PLUGIN).resolve())]
+    again = _fesed("run", "--restart", "run", "--set", "run.t_end=4.0", "--no-progress", cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    import fesed
+
+    prof = fesed.read_run(tmp_path / "run").profiles()
+    ux, _ = prof.at(4.0)
+    f, nu, H = 0.01, 1e-4, 0.01
+    assert abs(prof.t[-1] - 4.0) < 1e-9
+    assert np.max(np.abs(ux - f / nu * (H * prof.y - prof.y**2 / 2))) < 1e-4 * f * H**2 / (2 * nu)
+    (tmp_path / "run" / "plugins.json").unlink()  # without the record (and no --plugin) the names are unknown
+    third = _fesed("run", "--restart", "run", "--set", "run.t_end=5.0", "--no-progress", cwd=tmp_path)
+    assert third.returncode == 2 and "'push_x' is not a registered momentum term" in third.stderr

@@ -27,12 +27,17 @@ class PluginError(ValueError):
     """A plugin that cannot be found or that failed while loading (names the plugin)."""
 
 
+def _is_file(spec: str) -> bool:
+    """A plugin given as a file (a .py path or an existing path), not a module name."""
+    return spec.endswith(".py") or Path(spec).exists()
+
+
 def load_plugin(spec: str | Path) -> ModuleType:
     """Import the plugin ``spec``: a path to a .py file, or a module name on sys.path. Raises
     :class:`PluginError` naming it if it is missing or raises while it loads (the cause is chained)."""
     text = str(spec)
     path = Path(text)
-    if text.endswith(".py") or path.exists():
+    if _is_file(text):
         if not path.is_file():
             raise PluginError(f"--plugin {text}: no such file")
         name = f"fesed_plugin_{path.stem}"
@@ -62,7 +67,7 @@ PLUGINS_FILE = "plugins.json"
 
 def record_plugins(run_dir: Path, specs) -> None:
     """Write ``run_dir/plugins.json``: the plugins of the run, files by absolute path."""
-    names = [str(Path(s).resolve()) if str(s).endswith(".py") or Path(s).exists() else str(s) for s in specs]
+    names = [str(Path(s).resolve()) if _is_file(str(s)) else str(s) for s in specs]
     (Path(run_dir) / PLUGINS_FILE).write_text(json.dumps(names, indent=1) + "\n")
 
 

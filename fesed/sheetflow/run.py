@@ -75,14 +75,10 @@ def _grain_checks(x, v, r, frozen, ids, bed: Bed, x0_frozen: np.ndarray) -> dict
 
 class SheetFlowRun:
     """The bed and the recorder of one sheet-flow run (module docstring), from the run's sheet-flow part
-    (fesed.runs.plan.SheetFlowPart: the bed's spec and cache, ``[sheetflow]``, the wave forcing); a scene
-    is taken too, for drivers (its part is made here)."""
+    (fesed.runs.plan.SheetFlowPart: the bed's spec and cache, ``[sheetflow]``, the wave forcing; a driver
+    holding a scene passes ``fesed.runs.plan.plan_run(scene).sheetflow``)."""
 
     def __init__(self, part, out_dir: str | Path, comm=None):
-        if not hasattr(part, "bed") or not hasattr(part, "forcing"):  # a scene
-            from fesed.runs.plan import plan_run
-
-            part = plan_run(part).sheetflow
         self.part, self.out_dir = part, Path(out_dir)
         self.comm = comm  # MPI: rank 0 builds (or loads) the bed and sends it to the others
         self.bed = parallel.on_root(comm, bed_of, part.bed, self.out_dir)

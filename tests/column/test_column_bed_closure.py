@@ -232,12 +232,13 @@ def test_filtered_grain_velocity_balances_the_implicit_drag(bed_cache, tmp_path,
     # the grains' gain sum K_p (u_p - v_p); with u sampled at the grain centres the shear layer at the bed
     # top (u from ~0 to ~0.2 m/s over the filter width) makes them differ by a factor ~3
     from fesed.runs.coupled import build_simulation
+    from fesed.runs.plan import plan_run
     from fesed.scene.tables import Scene
     from fesed.sheetflow.run import SheetFlowRun
 
     scene = Scene.from_toml("sheetflow-mini", overrides=[
         SMALL_AREA, f'particles.bed.cache="{bed_cache}"', f'fluid.column.grain_velocity="{grain_velocity}"'])
-    sim = build_simulation(scene, SheetFlowRun(scene, tmp_path).particles())
+    sim = build_simulation(scene, SheetFlowRun(plan_run(scene).sheetflow, tmp_path).particles())
     sim.run(until=0.3)
     fluid, grains = sim.implicit_drag_exchange[:, 0]
     assert fluid < -5.0 * sim.fluid.area                        # [N]: > 5 Pa of bed shear

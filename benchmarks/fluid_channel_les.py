@@ -377,7 +377,8 @@ def build(args, nx, ny, nz, cell, sgs_model="keqn"):
     if args.scheme_used in ("ipcs", "coupled"):
         scheme_kw.update(convection="newton", convection_form=args.convection_form)
     fluid = FluidConfig(nu=nu, rho=1.0, dt=args.dt, degree=args.degree, scheme=SchemeConfig(**scheme_kw),
-                        sgs=SGSConfig(model=sgs_model, k_init=args.k_init, wall_damping=args.wall_damping))
+                        sgs=SGSConfig(model=sgs_model, k_init=args.k_init, wall_damping=args.wall_damping,
+                                      delta_coeff=args.delta_coeff))
     cfg = ChannelConfig(length=args.lx, height=1.0, depth=args.lz, nx=nx, ny=ny, nz=nz, grading=args.grading,
                         cell=cell, fluid=fluid, forcing=SteadyForcing(1.0), start="rest")
     ch = VANSChannel(cfg)
@@ -390,9 +391,22 @@ def dt_for_courant(args, cfl: float) -> float:
     """The dt [delta / u_tau] at which the solver's cell Courant number of the start is ``cfl`` (measured
     at the current dt on the same grid and start, then scaled: the number is linear in dt)."""
     s = build(args, args.nx, args.ny, args.nz, args.cell, sgs_model=args.sgs).solver
-    if args.load_state:
-        load_state(s, args.load_state)
+    start_field(s, args)
     return args.dt * cfl / s.courant_number()
+
+
+def start_field(s, args):
+    """--load-state (the same run continued) or --load-nodal (a stored field on any grid, from t = 0),
+    else the built start stays; returns what the run started from (None: the built start)."""
+    if args.load_state:
+        return load_state(s, args.load_state)
+    if args.load_nodal:
+        from fesed.fluid.nodal_state import read_nodal_state, start_from_nodal_state
+
+        state = read_nodal_state(args.load_nodal)
+        start_from_nodal_state(s, state, t0=0.0)
+        return {"nodal_state": str(args.load_nodal), "stored": state.meta}
+    return None
 
 
 def save_state(s, path) -> None:
@@ -439,7 +453,7 @@ def run_fesed(args, on_loop_start=None) -> dict:
     t_build = time.perf_counter()
     ch = build(args, args.nx, args.ny, args.nz, args.cell, sgs_model=args.sgs)
     s = ch.solver
-    restart = load_state(s, args.load_state) if args.load_state else None
+    restart = start_field(s, args)
     diag = Diagnostics(ch)
     setup_s = time.perf_counter() - t_build
     n_dofs = s.num_dofs
@@ -522,6 +536,15 @@ def run_fesed(args, on_loop_start=None) -> dict:
     save_samples(samples_path, y, edges, samples_scalar, samples_prof)
     if args.save_state:
         save_state(s, args.save_state)
+    if args.save_nodal:
+        from fesed.fluid.nodal_state import write_nodal_state
+
+        write_nodal_state(s, args.save_nodal, meta={
+            "made_by": "benchmarks/fluid_channel_les.py " + " ".join(sys.argv[1:]), "nu": 1.0 / RE_TAU,
+            "grid": [args.nx, args.ny, args.nz], "cell": args.cell, "scheme": args.scheme_used,
+            "dt": args.dt, "grading": args.grading, "box": [args.lx, 1.0, args.lz], "sgs": args.sgs,
+            "delta_coeff": args.delta_coeff,
+            "units": "delta = 1 m, u_tau = 1 m/s"})
     res = {
         "case": {"domain_delta": [args.lx, 1.0, args.lz],
                  "domain_wall_units": [args.lx * RE_TAU, RE_TAU, args.lz * RE_TAU],
@@ -531,11 +554,13 @@ def run_fesed(args, on_loop_start=None) -> dict:
                  "grading": args.grading, "layer_edges": edges.tolist(),
                  "scheme": args.scheme_used, "scheme_requested": args.scheme,
                  "sgs": {"model": args.sgs, "Ck": 0.094, "Ce": 1.048, "k_init": args.k_init,
-                         "wall_damping": args.wall_damping},
+                         "wall_damping": args.wall_damping, "delta_coeff": args.delta_coeff},
                  "restart": restart,
                  "start": "Reichardt wall law + curl of random vector potential "
                           f"(amplitude {args.perturbation}, seed {args.seed}) + {args.streaks} x de "
-                          "Villiers' streaks" if restart is None else f"checkpoint {args.load_state}",
+                          "Villiers' streaks" if restart is None else
+                          (f"checkpoint {args.load_state}" if args.load_state else
+                           f"nodal state {args.load_nodal} at t = 0"),
                  "quadrature_degree": args.quadrature, "ksp_rtol": args.rtol or 1e-8},
         "dt": args.dt, "t_end_requested": t_end, "t_reached": s.t, "steps": steps,
         "stop_reason": stop_reason, "failure": failure, "n_dofs": n_dofs, "setup_s": setup_s,
@@ -701,7 +726,7 @@ class OpenFOAMTwin:
 
 # ------------------------------------------------------------------------------------------- stability
 def les_cfl_case(cfl: float, *, scheme: str = DEFAULT_SCHEME, grid=(4, 6, 3), t_end: float = 0.5,
-                 sgs: str = "keqn") -> dict:
+                 sgs: str = "keqn", cell: str = "tetrahedron") -> dict:
     """One row of benchmarks/stability_map.py (its ``--les`` family): this benchmark's channel LES on a
     small grid, from its perturbed start, at the time step that gives the solver's cell Courant number
     ``cfl`` at t = 0 (measured at a trial dt, then scaled: the Courant number is linear in dt), run for
@@ -712,6 +737,7 @@ def les_cfl_case(cfl: float, *, scheme: str = DEFAULT_SCHEME, grid=(4, 6, 3), t_
 
     args = build_parser().parse_args([])
     args.nx, args.ny, args.nz = grid
+    args.cell = cell
     args.sgs, args.dt = sgs, 0.01
     args.quadrature, args.rtol = None, args.rtol or None
     args.scheme_used, fallback = resolve_scheme(scheme)
@@ -723,14 +749,21 @@ def les_cfl_case(cfl: float, *, scheme: str = DEFAULT_SCHEME, grid=(4, 6, 3), t_
     mon = StabilityMonitor(1.0, fluid_max_speed=10.0 * umax0)
     nsteps = max(2, int(math.ceil(t_end / args.dt)))
     t0 = time.perf_counter()
-    res = guarded_run(solver.step, nsteps, lambda k: mon.check_fluid(solver, k, solver.t),
-                      time=lambda: solver.t)
+    diffusion = [0.0]  # the largest explicit SGS diffusion number seen (fractional step; 0 otherwise)
+
+    def check(k):
+        if hasattr(solver, "diffusion_number"):
+            d = solver.diffusion_number()
+            diffusion[0] = max(diffusion[0], d) if math.isfinite(d) else diffusion[0]
+        return mon.check_fluid(solver, k, solver.t)
+
+    res = guarded_run(solver.step, nsteps, check, time=lambda: solver.t)
     wall = time.perf_counter() - t0
     ok = res.status == "ok"
     status = {"ok": "stable", "caught": "caught", "error": "error"}[res.status]
     metrics = {"courant_start": cfl0, "courant_end": solver.courant_number() if ok else None,
                "u_max_start": umax0, "u_max_end": float(np.max(np.abs(solver.u.x.array))) if ok else None,
-               "wall_s_per_step": wall / max(res.steps, 1)}
+               "wall_s_per_step": wall / max(res.steps, 1), "sgs_diffusion_number_max": diffusion[0]}
     params = {"cfl": cfl, "scheme": args.scheme_used, "scheme_fallback": fallback,
               "dt_delta_over_u_tau": args.dt, "grid": list(grid), "cell": args.cell, "degree": args.degree,
               "sgs": sgs, "t_end": t_end}
@@ -833,11 +866,17 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--rtol", type=float, default=1e-6,
                     help="KSP rtol of momentum, correction, pressure update and k (0: the solver's 1e-8)")
     ap.add_argument("--k-init", type=float, default=1e-2)
+    ap.add_argument("--delta-coeff", type=float, default=1.0,
+                    help="factor on the filter width (cube root of the cell volume); 0.5 on P2 = node spacing")
     ap.add_argument("--sgs", default="keqn", choices=("keqn", "smagorinsky", "none"))
     ap.add_argument("--wall-damping", default="none", choices=("none", "van-driest"))
     ap.add_argument("--convection-form", default="conservative", choices=("skew", "conservative"),
                     help="(ipcs) conservative: no net x-momentum source")
     ap.add_argument("--save-state", default=None, help="checkpoint at the end (pickle of get_state)")
+    ap.add_argument("--save-nodal", default=None,
+                    help="write the final u and k_sgs as a nodal state (fesed.fluid.nodal_state, npz)")
+    ap.add_argument("--load-nodal", default=None,
+                    help="start from a nodal state (any grid: interpolated), at t = 0")
     ap.add_argument("--load-state", default=None, help="continue from a --save-state checkpoint")
     ap.add_argument("--perturbation", type=float, default=1.0, help="amplitude of the vector potential")
     ap.add_argument("--seed", type=int, default=1)

@@ -3,12 +3,13 @@ channel (pi x 1 x pi/2 in delta, no-slip bed, free-slip top, u_tau = 1, nu = 1/1
 wall and CPU seconds per step and per dof, dof-steps per second, split by sub-step, over NSTEPS steps after
 WARMUP steps. The flow is a wall-law-like profile (15 at the top) with smooth 3D perturbations: the cost,
 not the turbulence, is measured (the iteration counts of a turbulent state are reported by
-benchmarks/fluid_channel_les.py). One process; run with OMP_NUM_THREADS=1.
+benchmarks/fluid_channel_les.py). One process, or under ``mpirun -n N`` (N cores: the wall time is the
+slowest rank's, the CPU time the sum over ranks); run with OMP_NUM_THREADS=1.
 
     python benchmarks/fluid_fractional_step_cost.py [nx ny nz [cell [sgs [scheme]]]]
     (default 40 30 24 hexahedron keqn fractional-step; scheme ipcs: the P2-P1 VANSSolver, for comparison)
 
-Writes benchmarks/results/fluid_fractional_step_cost[_<tag>].json. CPU time (time.process_time) is
+Writes benchmarks/results/fluid_fractional_step_cost[_<tag>][_np<N>].json. CPU time (time.process_time) is
 reported beside the wall time because a shared machine's wall time counts the other processes' time
 slices (the load average is recorded)."""
 from __future__ import annotations
@@ -22,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from mpi4py import MPI
 
 from fesed.fluid.channel import VANSChannel
 from fesed.fluid.config import ChannelConfig, FluidConfig, SchemeConfig, SGSConfig, SteadyForcing
@@ -64,24 +66,28 @@ def main(argv: list[str]) -> dict:
         for k, v in getattr(s, "iterations", {}).items():
             its[k] = its.get(k, 0) + v
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    comm = s.comm
+    wall, cpu = comm.allreduce(wall, op=MPI.MAX), comm.allreduce(cpu, op=MPI.SUM)
     split = {k: (v - before.get(k, 0.0)) / nsteps for k, v in s.timings.items()}
     step = split.pop("step", wall / nsteps)
     split["other"] = step - sum(split.values())
     n = s.num_dofs
     out = {
-        "grid": [nx, ny, nz], "cell": cell, "sgs": sgs, "dofs": n, "cores": 1, "scheme": scheme,
+        "grid": [nx, ny, nz], "cell": cell, "sgs": sgs, "dofs": n, "cores": comm.size, "scheme": scheme,
         "steps": nsteps,
         "warmup_steps": warmup, "setup_s": setup, "courant": s.courant_number(),
         "wall_s_per_step": wall / nsteps, "cpu_s_per_step": cpu / nsteps,
         "wall_s_per_dof_step": wall / nsteps / n, "cpu_s_per_dof_step": cpu / nsteps / n,
         "dof_steps_per_s": n * nsteps / wall, "dof_steps_per_cpu_s": n * nsteps / cpu,
+        "dof_steps_per_s_per_core": n * nsteps / wall / comm.size,
         "split_wall_s_per_step": split, "ksp_iterations_per_step": {k: v / nsteps for k, v in its.items()},
         "load_average": os.getloadavg(), "platform": platform.processor() or platform.machine(),
     }
-    tag = "" if argv == [] else "_" + "_".join(argv)
+    tag = ("" if argv == [] else "_" + "_".join(argv)) + ("" if comm.size == 1 else f"_np{comm.size}")
     path = Path(__file__).parent / "results" / f"fluid_fractional_step_cost{tag}.json"
-    path.write_text(json.dumps(out, indent=1) + "\n")
-    print(json.dumps(out, indent=1))
+    if comm.rank == 0:
+        path.write_text(json.dumps(out, indent=1) + "\n")
+        print(json.dumps(out, indent=1))
     return out
 
 

@@ -81,8 +81,11 @@ def families(quick: bool, les: bool = False) -> list[tuple[str, str, list]]:
     if les:
         from fluid_channel_les import les_cfl_case
 
-        fam.append(("3D channel LES Re_tau 180, kEqn (cell Courant)", "CFL",
-                    [(c, lambda c=c: les_cfl_case(c)) for c in q([0.2, 0.5, 1.0, 1.5, 2.0], [0.2, 2.0])]))
+        for scheme, cell in (("fractional-step", "hexahedron"), ("fractional-step", "tetrahedron"),
+                             ("ipcs", "tetrahedron")):
+            fam.append((f"3D channel LES Re_tau 180, kEqn, {scheme}, {cell[:-2]}a (cell Courant)", "CFL",
+                        [(c, lambda c=c, sch=scheme, ce=cell: les_cfl_case(c, scheme=sch, cell=ce))
+                         for c in q([0.2, 0.3, 0.4, 0.5, 1.0, 1.5, 2.0], [0.2, 2.0])]))
     return fam
 
 

@@ -168,7 +168,8 @@ class SchemeConfig:
 
 @dataclass(frozen=True)
 class SGSConfig:
-    """Sub-grid-scale model. Delta is the cube root of the cell volume (square root of the area in 2D).
+    """Sub-grid-scale model. Delta is delta_coeff times the cube root of the cell volume (square root of the
+    area in 2D).
 
     'keqn': one-equation eddy viscosity (Yoshizawa & Horiuti 1985, OpenFOAM kEqn),
     nu_sgs = Ck sqrt(k) Delta; 'smagorinsky': nu_sgs = (Cs Delta)^2 |S|, |S| = sqrt(2 S:S); 'none'.
@@ -179,6 +180,8 @@ class SGSConfig:
     Ck: float = _p("kEqn eddy-viscosity coefficient", "1", "(0, inf)", 0.094)
     Ce: float = _p("kEqn dissipation coefficient", "1", "(0, inf)", 1.048)
     Cs: float = _p("Smagorinsky coefficient", "1", "(0, inf)", 0.17)
+    delta_coeff: float = _p("factor on Delta, the cube root of the cell volume (OpenFOAM's cubeRootVol "
+                            "deltaCoeff); 0.5 on P2 elements makes Delta the node spacing", "1", "(0, inf)", 1.0)
     k_degree: int = _p("polynomial degree of k_sgs", "1", "[1, 2]", 1)
     k_init: float = _p("initial k_sgs (k = 0 is a fixed point of the model)", "m^2/s^2", "(0, inf)", 1e-6)
     wall_damping: str = _p("filter width near the bed: 'none' (cube root of the cell volume) or 'van-driest' "

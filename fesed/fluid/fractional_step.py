@@ -30,9 +30,12 @@ model A, refreshed every 10 steps at dt = 0.1, 3.1e-4; every 2, 1.1e-4; every 20
 period), 1.2e-4; model B 2.1e-4 and 1.1e-4 (every 10 at 0.1, every 20 at 0.05): the lag error falls with
 dt.
 Viscosity: nu implicit (Crank-Nicolson, a constant coefficient, so the matrix is constant); nu_sgs
-explicit at the Adams-Bashforth velocity. In an LES nu_sgs is of the order of nu and the explicit diffusion
-number dt nu_sgs / h^2 stays far below the convective limit at the Courant numbers explicit convection
-needs anyway (below about 0.5); :meth:`FractionalStepSolver.diffusion_number` reports it.
+explicit at the Adams-Bashforth velocity. The explicit diffusion number dt nu_sgs sum_i 1/h_i^2
+(:meth:`FractionalStepSolver.diffusion_number`) then limits dt besides the Courant number: on the LES grids
+of benchmarks/fluid_channel_les.py (32 x 24 x 24 and 16 x 12 x 12 hexahedra at Courant 0.3) it stays small
+and the runs are stable; on 4 x 6 x 3 hexahedra (wall cells 34 times longer than thick, so Delta, and with it
+nu_sgs, is large against h_y) kEqn runs blow up at Courant 0.2-2, which the same grid without SGS passes
+at 0.2-0.5 (benchmarks/results/stability_map_les.json).
 """
 from __future__ import annotations
 
@@ -233,13 +236,7 @@ class FractionalStepSolver(SolverCommon):
             return
         # Delta = |K|^(1/3), the cube root of the cell volume (fesed.forms.sgs.filter_width); for P1 the
         # cell is the element, so Delta is the element size (a tetrahedron's, not its parent hexahedron's)
-        D = compat.dg0_space(msh)
-        vol = fem.petsc.assemble_vector(fem.form(ufl.TestFunction(D) * ufl.dx))
-        vol.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        self.delta = fem.Function(D, name="Delta")
-        self.delta.x.array[: vol.getLocalSize()] = vol.array ** (1.0 / self.dim)
-        self.delta.x.scatter_forward()
-        vol.destroy()
+        self.delta = self._cell_filter_width()
         if cfg.model == "smagorinsky":
             self.nu_sgs = sgs_forms.nu_smagorinsky(self.u_ab, self.delta, cfg.Cs)
             return
@@ -637,16 +634,24 @@ class FractionalStepSolver(SolverCommon):
 
 
     def diffusion_number(self) -> float:
-        """max over cells of dt nu_sgs / Delta^2 (nu_sgs at the k or u of the last step; 0 without SGS):
-        the explicit SGS diffusion's stability number (keep it below about 0.1); collective."""
+        """max over cells of dt nu_sgs sum_i 1 / h_i^2, h_i the cell's extent along axis i (nu_sgs at the k or
+        u of the last step; 0 without SGS): the explicit SGS diffusion's stability number. Forward-Euler-like
+        explicit diffusion is stable below about 0.5; on wall-stretched cells the thin h_y sets it, while
+        nu_sgs grows with Delta = the cube root of the cell volume (benchmarks/results/
+        stability_map_les.json); collective."""
         if self.nu_sgs is None:
             return 0.0
         if not hasattr(self, "_nu_cell"):
-            D = compat.dg0_space(self.domain.mesh)
+            msh = self.domain.mesh
+            D = compat.dg0_space(msh)
             self._nu_cell = fem.Function(D)
-            self._nu_expr = compat.expression(self.nu_sgs / self.delta ** 2, D)
+            self._nu_expr = compat.expression(self.nu_sgs, D)
+            xc = compat.cell_node_coordinates(msh)
+            self._nu_cell_dofs = np.asarray(D.dofmap.list.array)[: len(xc)]
+            self._sum_inv_h2 = np.sum(1.0 / (xc.max(axis=1) - xc.min(axis=1)) ** 2, axis=1)
         self._nu_cell.interpolate(self._nu_expr)
-        local = float(np.max(self._nu_cell.x.array, initial=0.0)) * self.config.dt
+        nu = self._nu_cell.x.array[self._nu_cell_dofs]
+        local = float(np.max(nu * self._sum_inv_h2, initial=0.0)) * self.config.dt
         return self.comm.allreduce(local, op=MPI.MAX)
 
     def friction_velocity(self) -> float:

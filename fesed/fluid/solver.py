@@ -183,11 +183,7 @@ class VANSSolver(SolverCommon):
         if model.builder is None:
             return
         D = compat.dg0_space(msh)
-        vol = fem.petsc.assemble_vector(fem.form(ufl.TestFunction(D) * ufl.dx))
-        vol.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        self.delta = fem.Function(D, name="Delta")
-        self.delta.x.array[: vol.getLocalSize()] = vol.array ** (1.0 / self.dim)
-        self.delta.x.scatter_forward()
+        self.delta = self._cell_filter_width()
         self._delta_geometric = self.delta.x.array.copy()
         if cfg.wall_damping == "van-driest":
             if "bed" not in self.domain.markers:

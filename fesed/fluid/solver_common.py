@@ -12,8 +12,10 @@ import zlib
 from typing import Callable
 
 from mpi4py import MPI
+from petsc4py import PETSc
 
 import numpy as np
+import ufl
 from dolfinx import fem
 
 from fesed import dolfinx_compat as compat
@@ -48,6 +50,17 @@ class SolverCommon:
             self.u_nm1.x.scatter_forward()
         else:
             self.u_nm1.x.array[:] = self.u.x.array
+
+    def _cell_filter_width(self) -> fem.Function:
+        """Delta [m] on DG0: delta_coeff |K|^(1/dim), |K| the cell volume (fesed.forms.sgs.filter_width)."""
+        D = compat.dg0_space(self.domain.mesh)
+        vol = fem.petsc.assemble_vector(fem.form(ufl.TestFunction(D) * ufl.dx))
+        vol.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        delta = fem.Function(D, name="Delta")
+        delta.x.array[: vol.getLocalSize()] = self.config.sgs.delta_coeff * vol.array ** (1.0 / self.dim)
+        delta.x.scatter_forward()
+        vol.destroy()
+        return delta
 
     def advance(self, t_end: float, callback: Callable | None = None) -> None:
         """Step until t reaches t_end [s] (to within dt / 1000), calling callback(self) after each step."""

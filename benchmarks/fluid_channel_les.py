@@ -726,7 +726,7 @@ class OpenFOAMTwin:
 
 # ------------------------------------------------------------------------------------------- stability
 def les_cfl_case(cfl: float, *, scheme: str = DEFAULT_SCHEME, grid=(4, 6, 3), t_end: float = 0.5,
-                 sgs: str = "keqn", cell: str = "tetrahedron") -> dict:
+                 sgs: str = "keqn", cell: str = "tetrahedron", wall_damping: str = "none") -> dict:
     """One row of benchmarks/stability_map.py (its ``--les`` family): this benchmark's channel LES on a
     small grid, from its perturbed start, at the time step that gives the solver's cell Courant number
     ``cfl`` at t = 0 (measured at a trial dt, then scaled: the Courant number is linear in dt), run for
@@ -737,7 +737,7 @@ def les_cfl_case(cfl: float, *, scheme: str = DEFAULT_SCHEME, grid=(4, 6, 3), t_
 
     args = build_parser().parse_args([])
     args.nx, args.ny, args.nz = grid
-    args.cell = cell
+    args.cell, args.wall_damping = cell, wall_damping
     args.sgs, args.dt = sgs, 0.01
     args.quadrature, args.rtol = None, args.rtol or None
     args.scheme_used, fallback = resolve_scheme(scheme)
@@ -766,7 +766,7 @@ def les_cfl_case(cfl: float, *, scheme: str = DEFAULT_SCHEME, grid=(4, 6, 3), t_
                "wall_s_per_step": wall / max(res.steps, 1), "sgs_diffusion_number_max": diffusion[0]}
     params = {"cfl": cfl, "scheme": args.scheme_used, "scheme_fallback": fallback,
               "dt_delta_over_u_tau": args.dt, "grid": list(grid), "cell": args.cell, "degree": args.degree,
-              "sgs": sgs, "t_end": t_end}
+              "sgs": sgs, "wall_damping": wall_damping, "t_end": t_end}
     return {"case": "les_cfl", "params": params,
             "status": status, "failure": None if res.failure is None else res.failure.to_dict(),
             "error": res.error, "events": [e.to_dict() for e in res.events], "steps": res.steps,

@@ -15,7 +15,9 @@ Suspects (the issue's list):
 - the start: perturbation amplitude and streaks;
 - the convection form (skew-symmetric against conservative, IPCS);
 - the splitting error of IPCS at large dt (the same as the time-step row for IPCS: its splitting error
-  falls with dt).
+  falls with dt);
+- the SGS viscosity at the wall (kEqn's nu_sgs = Ck Delta sqrt(k) does not vanish there): the van Driest
+  filter width.
 
 Per row: resolved k (max over layers of the plane variance, u_tau^2) and <v'v'>, <w'w'> maxima averaged
 over the last 2 delta / u_tau, the bulk velocity at the end, wall time, failure if any, and the verdict:
@@ -60,6 +62,8 @@ ROWS: dict[str, tuple[str | None, str, list[str]]] = {
     "fs-weak-start": ("fs-keqn", "start: perturbation 0.3 (not 1), no streaks",
                       FS_GRID + ["--sgs", "keqn", "--cfl", "0.3", "--perturbation", "0.3", "--streaks", "0"]),
     "fs-cfl0.6": ("fs-keqn", "time step doubled (Courant 0.6)", FS_GRID + ["--sgs", "keqn", "--cfl", "0.6"]),
+    "fs-keqn-vandriest": ("fs-keqn", "van Driest filter width near the bed (nu_sgs -> 0 at the wall)",
+                          FS_GRID + ["--sgs", "keqn", "--cfl", "0.3", "--wall-damping", "van-driest"]),
     "ipcs-keqn-dt0.01": (None, "P2-P1 IPCS / BDF2, kEqn, dt = 0.01 (the relaminarised runs' setting)",
                          IPCS_GRID + ["--sgs", "keqn", "--dt", "0.01"]),
     "ipcs-keqn-cfl0.3": ("ipcs-keqn-dt0.01", "time step at Courant 0.3 (less BDF2 damping and splitting error)",

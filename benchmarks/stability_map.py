@@ -81,11 +81,20 @@ def families(quick: bool, les: bool = False) -> list[tuple[str, str, list]]:
     if les:
         from fluid_channel_les import les_cfl_case
 
-        for scheme, cell in (("fractional-step", "hexahedron"), ("fractional-step", "tetrahedron"),
-                             ("ipcs", "tetrahedron")):
-            fam.append((f"3D channel LES Re_tau 180, kEqn, {scheme}, {cell[:-2]}a (cell Courant)", "CFL",
-                        [(c, lambda c=c, sch=scheme, ce=cell: les_cfl_case(c, scheme=sch, cell=ce))
+        for scheme, cell, damping in (("fractional-step", "hexahedron", "none"),
+                                      ("fractional-step", "hexahedron", "van-driest"),
+                                      ("fractional-step", "tetrahedron", "none"), ("ipcs", "tetrahedron", "none")):
+            extra = ", van Driest" if damping != "none" else ""
+            fam.append((f"3D channel LES Re_tau 180, kEqn{extra}, {scheme}, {cell[:-2]}a (cell Courant)", "CFL",
+                        [(c, lambda c=c, sch=scheme, ce=cell, wd=damping:
+                          les_cfl_case(c, scheme=sch, cell=ce, wall_damping=wd))
                          for c in q([0.2, 0.3, 0.4, 0.5, 1.0, 1.5, 2.0], [0.2, 2.0])]))
+        # the grid of the committed turbulent state (tests/fluid/test_les_turbulent_state.py), 1 delta/u_tau
+        fam.append(("3D channel LES Re_tau 180, kEqn, fractional-step, 16 x 12 x 12 hexahedra, 1 delta/u_tau "
+                    "(cell Courant)", "CFL",
+                    [(c, lambda c=c: les_cfl_case(c, scheme="fractional-step", cell="hexahedron",
+                                                  grid=(16, 12, 12), t_end=1.0))
+                     for c in q([0.2, 0.3, 0.4, 0.5, 1.0, 1.5, 2.0], [0.3])]))
     return fam
 
 

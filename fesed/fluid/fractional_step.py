@@ -100,7 +100,7 @@ class FractionalStepSolver(SolverCommon):
 
     Parameters as :class:`fesed.fluid.solver.VANSSolver` (``body_force``, ``eps_f``, ``particle_flux``,
     ``force``); ``drag_coefficient`` and ``extra_terms`` are not supported (ValueError). ``fluid.degree``
-    must be 1 and ``fluid.sgs.model`` one of "none", "smagorinsky", "keqn" (k_degree 1, no van Driest).
+    must be 1 and ``fluid.sgs.model`` one of "none", "smagorinsky", "keqn" (k_degree 1; the van Driest filter width recomputed every step).
 
     Attributes
     ----------
@@ -133,9 +133,6 @@ class FractionalStepSolver(SolverCommon):
         if sgs.model == "keqn" and sgs.k_degree != 1:
             raise ValueError(f"SGSConfig.k_degree = {sgs.k_degree!r}: the fractional-step scheme has P1 "
                              "k_sgs (k_degree = 1)")
-        if sgs.model != "none" and sgs.wall_damping != "none":
-            raise ValueError(f"SGSConfig.wall_damping = {sgs.wall_damping!r}: the fractional-step scheme "
-                             "supports 'none' only")
         check_markers(domain, required=())
         check_periodic(domain)
         self.domain, self.config, self.comm = domain, fluid, domain.comm
@@ -232,11 +229,14 @@ class FractionalStepSolver(SolverCommon):
     def _make_sgs(self) -> None:
         cfg, msh = self.config.sgs, self.domain.mesh
         self.k_sgs = self.nu_sgs = self.delta = None
+        self._van_driest = cfg.model != "none" and cfg.wall_damping == "van-driest"
         if cfg.model == "none":
             return
         # Delta = |K|^(1/3), the cube root of the cell volume (fesed.forms.sgs.filter_width); for P1 the
         # cell is the element, so Delta is the element size (a tetrahedron's, not its parent hexahedron's)
         self.delta = self._cell_filter_width()
+        if self._van_driest:
+            self._setup_wall_damping()
         if cfg.model == "smagorinsky":
             self.nu_sgs = sgs_forms.nu_smagorinsky(self.u_ab, self.delta, cfg.Cs)
             return
@@ -481,6 +481,11 @@ class FractionalStepSolver(SolverCommon):
         t_new = self._t0 + (n - self._n0) * self.config.dt
         t_start = time.perf_counter()
         self._prepare(t_new)
+        if self._van_driest:
+            with self.timer("sgs_other"):
+                self._damp_filter_width()  # Delta from u_n's friction velocity, for the whole step
+                if self.k_sgs is not None:
+                    self._assemble_dissipation_weight()
         self._tentative_velocity(n, t_new)
         self._pressure(n, t_new)
         self._correction()
@@ -653,17 +658,3 @@ class FractionalStepSolver(SolverCommon):
         nu = self._nu_cell.x.array[self._nu_cell_dofs]
         local = float(np.max(nu * self._sum_inv_h2, initial=0.0)) * self.config.dt
         return self.comm.allreduce(local, op=MPI.MAX)
-
-    def friction_velocity(self) -> float:
-        """sqrt(|tau_bed| / rho) [m/s] from the bed-mean wall shear of u_n; collective."""
-        if not hasattr(self, "_bed_shear_forms"):
-            if "bed" not in self.domain.markers:
-                raise ValueError("friction_velocity: this domain has no 'bed' boundary")
-            ds = ufl.Measure("ds", domain=self.domain.mesh, subdomain_data=self.domain.facet_tags)(
-                self.domain.markers["bed"])
-            self._bed_shear_forms = [fem.form(self._nu * self.u_n[i].dx(1) * ds)
-                                     for i in range(self.dim) if i != 1]
-            self._bed_area = self.comm.allreduce(fem.assemble_scalar(fem.form(1.0 * ds)), op=MPI.SUM)
-        tau = [self.comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM) / self._bed_area
-               for f in self._bed_shear_forms]
-        return float(np.hypot.reduce(np.abs(tau))) ** 0.5

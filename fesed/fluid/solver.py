@@ -182,20 +182,9 @@ class VANSSolver(SolverCommon):
         model = get_model(cfg.model)  # the SGS registry (fesed.fluid.sgs_models)
         if model.builder is None:
             return
-        D = compat.dg0_space(msh)
         self.delta = self._cell_filter_width()
-        self._delta_geometric = self.delta.x.array.copy()
         if cfg.wall_damping == "van-driest":
-            if "bed" not in self.domain.markers:
-                raise ValueError("SGSConfig.wall_damping = 'van-driest' needs a 'bed' boundary (y = lo_y) to "
-                                 f"measure heights from; this mesh has {sorted(self.domain.markers)}")
-            # cell-midpoint heights above the bed (DG0 dofs sit at the midpoints) and the bed-mean wall shear
-            self._delta_height = D.tabulate_dof_coordinates()[:, 1] - float(self.domain.lo[1])
-            ds_bed = ufl.Measure("ds", domain=msh, subdomain_data=self.domain.facet_tags)(
-                self.domain.markers["bed"])
-            shear = [self._nu * self.u_n[i].dx(1) * ds_bed for i in range(self.dim) if i != 1]
-            self._bed_shear_forms = [fem.form(f) for f in shear]
-            self._bed_area = self.comm.allreduce(fem.assemble_scalar(fem.form(1.0 * ds_bed)), op=MPI.SUM)
+            self._setup_wall_damping()
         parts = model.builder(SGSInputs(
             u=self.u, u_adv=self.u_adv, delta=self.delta, nu=self._nu, dt=self._dt, bdf=self._bdf,
             eps=self._eps_levels, dx=self.dx, config=cfg, solver=self,
@@ -321,22 +310,6 @@ class VANSSolver(SolverCommon):
 
         if self.delta is not None and self.config.sgs.wall_damping == "van-driest":
             self._damp_filter_width()
-
-    def friction_velocity(self) -> float:
-        """sqrt(|tau_bed| / rho) [m/s] from the bed-mean wall shear of u_n (van Driest damping only)."""
-        tau = [self.comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM) / self._bed_area
-               for f in self._bed_shear_forms]
-        return float(np.hypot.reduce(np.abs(tau))) ** 0.5
-
-    def _damp_filter_width(self) -> None:
-        """Delta = min(Delta_cell, kappa/C_delta y (1 - exp(-y+/A+))) (OpenFOAM's vanDriestDelta; van Driest
-        1956; kappa, C_delta, A+ of SGSConfig): the SGS viscosity vanishes at the bed like the turbulence it
-        models, instead of ~ Delta_cell."""
-        cfg = self.config.sgs
-        y = self._delta_height
-        y_plus = y * self.friction_velocity() / float(self._nu.value)
-        damped = cfg.kappa / cfg.C_delta * y * (1.0 - np.exp(-y_plus / cfg.A_plus))
-        self.delta.x.array[:] = np.minimum(self._delta_geometric, damped)
 
     def needs_assembly(self, deps: set[str]) -> bool:
         """True when a coefficient in ``deps`` ('bdf', 'eps', 'always') changed for this step."""

@@ -62,6 +62,41 @@ class SolverCommon:
         vol.destroy()
         return delta
 
+    # --- van Driest filter width (SGSConfig.wall_damping = "van-driest") -----------------------------------
+    def _setup_wall_damping(self) -> None:
+        """Keep the geometric Delta and the cell-midpoint heights above the bed (DG0 dofs sit at the
+        midpoints) for :meth:`_damp_filter_width`."""
+        if "bed" not in self.domain.markers:
+            raise ValueError("SGSConfig.wall_damping = 'van-driest' needs a 'bed' boundary (y = lo_y) to "
+                             f"measure heights from; this mesh has {sorted(self.domain.markers)}")
+        self._delta_geometric = self.delta.x.array.copy()
+        self._delta_height = (self.delta.function_space.tabulate_dof_coordinates()[:, 1]
+                              - float(self.domain.lo[1]))
+
+    def _damp_filter_width(self) -> None:
+        """Delta = min(Delta_cell, kappa/C_delta y (1 - exp(-y+/A+))) (OpenFOAM's vanDriestDelta; van Driest
+        1956; kappa, C_delta, A+ of SGSConfig), y+ with the bed-mean friction velocity of u_n: the SGS
+        viscosity vanishes at the bed like the turbulence it models, instead of ~ Delta_cell."""
+        cfg = self.config.sgs
+        y = self._delta_height
+        y_plus = y * self.friction_velocity() / float(self._nu.value)
+        damped = cfg.kappa / cfg.C_delta * y * (1.0 - np.exp(-y_plus / cfg.A_plus))
+        self.delta.x.array[:] = np.minimum(self._delta_geometric, damped)
+
+    def friction_velocity(self) -> float:
+        """sqrt(|tau_bed| / rho) [m/s] from the bed-mean wall shear nu du/dy of u_n; collective."""
+        if not hasattr(self, "_bed_shear_forms"):
+            if "bed" not in self.domain.markers:
+                raise ValueError("friction_velocity: this domain has no 'bed' boundary")
+            ds = ufl.Measure("ds", domain=self.domain.mesh, subdomain_data=self.domain.facet_tags)(
+                self.domain.markers["bed"])
+            self._bed_shear_forms = [fem.form(self._nu * self.u_n[i].dx(1) * ds)
+                                     for i in range(self.dim) if i != 1]
+            self._bed_area = self.comm.allreduce(fem.assemble_scalar(fem.form(1.0 * ds)), op=MPI.SUM)
+        tau = [self.comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM) / self._bed_area
+               for f in self._bed_shear_forms]
+        return float(np.hypot.reduce(np.abs(tau))) ** 0.5
+
     def advance(self, t_end: float, callback: Callable | None = None) -> None:
         """Step until t reaches t_end [s] (to within dt / 1000), calling callback(self) after each step."""
         while self.t < t_end - 1e-3 * self.config.dt:

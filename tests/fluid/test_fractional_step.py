@@ -175,8 +175,39 @@ def test_configuration_errors():
         SchemeConfig(scheme="fractional-step", matrix_refresh_every=0)
     cfg = FluidConfig(degree=1, scheme=SchemeConfig(scheme="fractional-step"),
                       sgs=SGSConfig(model="keqn", wall_damping="van-driest"))
-    with pytest.raises(ValueError, match="wall_damping"):
+    with pytest.raises(ValueError, match="wall_damping = 'van-driest' needs a 'bed'"):  # heights from what?
         FractionalStepSolver(periodic_box(2), cfg)
+
+
+def test_van_driest_filter_width_in_the_step():
+    """u = (gamma y, 0, 0) at the start of a step: u_tau = sqrt(nu gamma), and the step's Delta is
+    min(Delta_cell, kappa/C_delta y (1 - exp(-y u_tau / (nu A+)))) at every cell midpoint (hexahedra, so
+    Delta_cell = (hx hy hz)^(1/3)); k's dissipation weight follows it (int w / Delta, lumped)."""
+    from fesed.fluid import ChannelConfig, SteadyForcing
+    from fesed.fluid.channel import VANSChannel
+
+    nu, gamma = 1e-6, 400.0                       # u_tau = 0.02 m/s, y+ = 200 at the top (0.01 m)
+    cfg = ChannelConfig(length=0.02, height=0.01, depth=0.01, nx=2, ny=8, nz=2, grading=3.0,
+                        cell="hexahedron", forcing=SteadyForcing(5.0), start="rest",
+                        fluid=FluidConfig(nu=nu, dt=1e-4, degree=1, scheme=SchemeConfig(scheme="fractional-step"),
+                                          sgs=SGSConfig(model="keqn", wall_damping="van-driest")))
+    s = VANSChannel(cfg).solver
+    s.initialize(lambda x: np.stack([gamma * x[1], 0 * x[1], 0 * x[1]]))
+    u_tau = math.sqrt(nu * gamma)
+    assert s.friction_velocity() == pytest.approx(u_tau, rel=1e-10)
+    geometric = s.delta.x.array.copy()
+    diss0 = s._m_diss.copy()
+    s.step()
+    D = s.delta.function_space
+    n = D.dofmap.index_map.size_local
+    y = D.tabulate_dof_coordinates()[:n, 1]
+    damped = 0.41 / 0.158 * y * (1.0 - np.exp(-y * u_tau / (nu * 26.0)))
+    np.testing.assert_allclose(s.delta.x.array[:n], np.minimum(geometric[:n], damped), rtol=1e-12)
+    y_plus = y * u_tau / nu
+    assert np.all(s.delta.x.array[:n][y_plus < 10.0] < 0.5 * geometric[:n][y_plus < 10.0])
+    assert np.any(y_plus < 10.0) and np.any(y_plus > 80.0)
+    # a smaller Delta near the bed: a larger dissipation weight there, the same far above
+    assert np.all(s._m_diss >= diss0 - 1e-15 * np.abs(diss0).max()) and np.any(s._m_diss > 1.5 * diss0)
 
 
 def test_channel_half_poiseuille_nodal_exact():

@@ -376,6 +376,8 @@ def build(args, nx, ny, nz, cell, sgs_model="keqn"):
                  "petsc_options": petsc_options(args.rtol)}
     if args.scheme_used in ("ipcs", "coupled"):
         scheme_kw.update(convection="newton", convection_form=args.convection_form)
+    else:
+        scheme_kw.update(k_dissipation=args.k_dissipation)
     fluid = FluidConfig(nu=nu, rho=1.0, dt=args.dt, degree=args.degree, scheme=SchemeConfig(**scheme_kw),
                         sgs=SGSConfig(model=sgs_model, k_init=args.k_init, wall_damping=args.wall_damping,
                                       delta_coeff=args.delta_coeff))
@@ -554,7 +556,8 @@ def run_fesed(args, on_loop_start=None) -> dict:
                  "grading": args.grading, "layer_edges": edges.tolist(),
                  "scheme": args.scheme_used, "scheme_requested": args.scheme,
                  "sgs": {"model": args.sgs, "Ck": 0.094, "Ce": 1.048, "k_init": args.k_init,
-                         "wall_damping": args.wall_damping, "delta_coeff": args.delta_coeff},
+                         "wall_damping": args.wall_damping, "delta_coeff": args.delta_coeff,
+                         "k_dissipation": args.k_dissipation if args.scheme_used == "fractional-step" else None},
                  "restart": restart,
                  "start": "Reichardt wall law + curl of random vector potential "
                           f"(amplitude {args.perturbation}, seed {args.seed}) + {args.streaks} x de "
@@ -866,6 +869,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--rtol", type=float, default=1e-6,
                     help="KSP rtol of momentum, correction, pressure update and k (0: the solver's 1e-8)")
     ap.add_argument("--k-init", type=float, default=1e-2)
+    ap.add_argument("--k-dissipation", choices=["crank-nicolson", "implicit"], default="crank-nicolson",
+                    help="(fractional-step) kEqn dissipation in time (SchemeConfig.k_dissipation)")
     ap.add_argument("--delta-coeff", type=float, default=1.0,
                     help="factor on the filter width (cube root of the cell volume); 0.5 on P2 = node spacing")
     ap.add_argument("--sgs", default="keqn", choices=("keqn", "smagorinsky", "none"))

@@ -20,6 +20,7 @@ from fesed.fluid.wave import free_stream, free_stream_harmonics
 CELL_TYPES_2D = ("triangle", "quadrilateral")
 CELL_TYPES_3D = ("tetrahedron", "hexahedron")
 SCHEMES = ("ipcs", "coupled", "fractional-step")
+K_DISSIPATIONS = ("crank-nicolson", "implicit")
 CONVECTION = ("newton", "implicit", "explicit", "none")
 CONVECTION_FORMS = ("skew", "conservative")
 FORCING_CONTROLS = ("none", "free-stream")
@@ -142,6 +143,11 @@ class SchemeConfig:
     matrix_refresh_every: int = _p("fractional-step: when eps_f changes, reassemble the matrices that "
                                    "depend on it only every this many steps (1: every step; the lag is "
                                    "carried on the right-hand side, second order)", "1", "[1, inf)", 1)
+    k_dissipation: str = _p("fractional-step kEqn: the dissipation Ce k^(3/2) / Delta on the lumped diagonal "
+                            "as 'crank-nicolson' (half on k^n, half on k^(n+1): second order; oscillates and "
+                            "can grow where dt Ce sqrt(k) / Delta > 2, e.g. under a van Driest Delta) or "
+                            "'implicit' (all on k^(n+1), sqrt(k) extrapolated: first order, positive for "
+                            "any dt, as OpenFOAM's kEqn)", None, str(K_DISSIPATIONS), "crank-nicolson")
     petsc_options: Mapping[str, Mapping[str, Any]] = _p(
         "PETSc options per sub-solve, e.g. {'pressure': {'pc_type': 'gamg'}}; keys: " + ", ".join(SUBSOLVES)
         + " (prefix fesed_<key>_)", None, None, default_factory=dict)
@@ -151,6 +157,7 @@ class SchemeConfig:
         _check_choice(self, "convection", CONVECTION)
         _check_choice(self, "convection_form", CONVECTION_FORMS)
         _check_choice(self, "pressure_model", PRESSURE_MODELS)
+        _check_choice(self, "k_dissipation", K_DISSIPATIONS)
         if not isinstance(self.rotational, bool):
             _fail("SchemeConfig", "rotational", self.rotational, "true or false")
         m = self.matrix_refresh_every

@@ -367,7 +367,9 @@ class FractionalStepSolver(SolverCommon):
     def _assemble_dissipation_weight(self) -> None:
         self._m_diss = compat.mpc_assemble_vector(self._b_m, self.L_dissipation, self.mpc_wall).array.copy()
         self._m_diss[self._fixed[0]] = 0.0
-        self._m_diss *= 0.5 * self.config.sgs.Ce  # Crank-Nicolson: half the dissipation on k^{n+1}
+        # Crank-Nicolson: half the dissipation on k^{n+1} (the other half on k^n); implicit: all on k^{n+1}
+        self._k_cn = self.config.scheme.k_dissipation == "crank-nicolson"
+        self._m_diss *= (0.5 if self._k_cn else 1.0) * self.config.sgs.Ce
 
     def _refresh(self) -> None:
         """eps_m <- eps_f^{n+1}; the matrices, lumped masses and preconditioners again."""
@@ -585,7 +587,8 @@ class FractionalStepSolver(SolverCommon):
             x, r = self._x[0], self._r[0]
             x.array[:] = kn
             self.B[0].mult(x, r)
-            r.array[:] -= d * kn
+            if self._k_cn:
+                r.array[:] -= d * kn
             x.array[:] = b.array * self._inv_mass1[0]  # the lumped projection, as for the momentum
             self.M[0].multAdd(x, r, r)
             if lag is not None:

@@ -266,3 +266,26 @@ def test_petsc_options_reach_the_sub_solves():
     assert s.ksp_u[0].ksp.getType() == "cg" and s.ksp_u[0].ksp.getPC().getType() == "sor"
     assert s.ksp_k.ksp.getType() == "cg" and s.ksp_k.ksp.getPC().getType() == "jacobi"
     assert not any(k.startswith("fesed_fs_") for k in db.getAll())
+
+
+@pytest.mark.parametrize("mode, order", [("crank-nicolson", 2.0), ("implicit", 1.0)])
+def test_k_dissipation_decay_at_its_order(mode, order):
+    """Fluid at rest, k uniform: the kEqn reduces to dk/dt = -Ce k^(3/2) / Delta (no production, no
+    gradient), whose solution is k0 / (1 + Ce sqrt(k0) t / (2 Delta))^2. Crank-Nicolson converges at
+    order 2 in dt, the implicit (positive) form at order 1."""
+    k0, t_end, ce = 1.0, 0.5, 1.048
+    errors = []
+    for dt in (0.05, 0.025):
+        cfg = FluidConfig(nu=0.1, rho=1.0, dt=dt, degree=1,
+                          scheme=SchemeConfig(scheme="fractional-step", k_dissipation=mode),
+                          sgs=SGSConfig(model="keqn", k_init=k0))
+        s = FractionalStepSolver(periodic_box(2, cell="hexahedron", length=1.0), cfg)
+        s.initialize(None)
+        delta = float(s.delta.x.array[0])
+        for _ in range(int(round(t_end / dt))):
+            s.step()
+        exact = k0 / (1.0 + ce * math.sqrt(k0) * t_end / (2.0 * delta)) ** 2
+        assert np.ptp(s.k_sgs.x.array) < 1e-12 * exact          # stays uniform
+        errors.append(abs(s.k_sgs.x.array[0] - exact) / exact)
+    assert errors[1] < 0.1
+    assert math.log2(errors[0] / errors[1]) == pytest.approx(order, abs=0.3), errors

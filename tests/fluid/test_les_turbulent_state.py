@@ -112,7 +112,8 @@ def test_fixture_is_small_and_turbulent():
     assert FIXTURE.stat().st_size < 2_000_000
     ch, _ = fixture_channel()
     k, vv = plane_k_max(ch.solver)
-    # MKM at Re_tau = 180: k+ peaks at 4.1, v'v'+ at 0.66; a laminar flow (streaks included) has v'v' ~ 0
+    # MKM at Re_tau = 180: k+ peaks at 4.1; a laminar flow (streaks included) has v'v' ~ 0 (stored: k 2.51,
+    # v'v' 0.42 by this nodal estimate)
     assert k > 1.0 and vv > 0.1
 
 
@@ -134,7 +135,9 @@ def test_turbulence_sustained_over_5_delta_over_u_tau():
     assert s.t >= 5.0 - 1e-9
     assert all(np.isfinite(ks))
     assert 0.5 * k0 <= min(ks) and max(ks) <= 2.0 * k0, (k0, min(ks), max(ks))
-    assert min(vvs) > 0.1, min(vvs)
+    # <v'v'> of the relaminarised runs ends at 0.00-0.02 (fluid_les_relaminarisation.json); this run's
+    # lowest is 0.13 (k 0.63-1.36 k0), the bound leaves room for round-off-seeded chaos on another machine
+    assert min(vvs) > 0.05, min(vvs)
 
 
 def test_turbulent_state_restarts_bit_for_bit():

@@ -230,6 +230,7 @@ class FractionalStepSolver(SolverCommon):
         cfg, msh = self.config.sgs, self.domain.mesh
         self.k_sgs = self.nu_sgs = self.delta = None
         self._van_driest = cfg.model != "none" and cfg.wall_damping == "van-driest"
+        self._k_cn = self.config.scheme.k_dissipation == "crank-nicolson"
         if cfg.model == "none":
             return
         # Delta = |K|^(1/3), the cube root of the cell volume (fesed.forms.sgs.filter_width); for P1 the
@@ -368,7 +369,6 @@ class FractionalStepSolver(SolverCommon):
         self._m_diss = compat.mpc_assemble_vector(self._b_m, self.L_dissipation, self.mpc_wall).array.copy()
         self._m_diss[self._fixed[0]] = 0.0
         # Crank-Nicolson: half the dissipation on k^{n+1} (the other half on k^n); implicit: all on k^{n+1}
-        self._k_cn = self.config.scheme.k_dissipation == "crank-nicolson"
         self._m_diss *= (0.5 if self._k_cn else 1.0) * self.config.sgs.Ce
 
     def _refresh(self) -> None:
@@ -650,14 +650,11 @@ class FractionalStepSolver(SolverCommon):
         if self.nu_sgs is None:
             return 0.0
         if not hasattr(self, "_nu_cell"):
-            msh = self.domain.mesh
-            D = compat.dg0_space(msh)
+            D = compat.dg0_space(self.domain.mesh)
             self._nu_cell = fem.Function(D)
             self._nu_expr = compat.expression(self.nu_sgs, D)
-            xc = compat.cell_node_coordinates(msh)
-            self._nu_cell_dofs = np.asarray(D.dofmap.list.array)[: len(xc)]
-            self._sum_inv_h2 = np.sum(1.0 / (xc.max(axis=1) - xc.min(axis=1)) ** 2, axis=1)
         self._nu_cell.interpolate(self._nu_expr)
-        nu = self._nu_cell.x.array[self._nu_cell_dofs]
-        local = float(np.max(nu * self._sum_inv_h2, initial=0.0)) * self.config.dt
+        inv_h, cell_dofs = self._cell_extents()
+        nu = self._nu_cell.x.array[cell_dofs]
+        local = float(np.max(nu * np.sum(inv_h**2, axis=1), initial=0.0)) * self.config.dt
         return self.comm.allreduce(local, op=MPI.MAX)

@@ -4,8 +4,8 @@ A checkpoint (``get_state``) restarts the very same run: same mesh, elements, sc
 file format is for a *field*: e.g. a developed turbulent state that starts an LES on another grid, scheme
 or rank count (as OpenFOAM's ``mapFields``), or a test fixture of a few hundred kB.
 
-Format (npz): ``coords`` (3, ...) the sorted node coordinates per direction [m] (``x``, ``y``, ``z``),
-``u`` (nx, ny, nz, 3) velocity [m/s], optionally ``k`` (nx, ny, nz) SGS kinetic energy [m^2/s^2], and
+Format (npz): ``x``, ``y``, ``z`` the sorted node coordinates per direction [m], ``u`` (nx, ny, nz, 3)
+velocity [m/s], optionally ``k`` (its own axes ``kx``, ``ky``, ``kz``) SGS kinetic energy [m^2/s^2], and
 ``meta`` (a JSON string: grid, time, nu, how it was made). The velocity dofs of a structured channel mesh
 (P1 or P2, hexahedra or their tetrahedra) lie on such a tensor grid; reading interpolates trilinearly,
 which is exact at the stored nodes and for fields linear in each direction.

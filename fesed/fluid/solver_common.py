@@ -162,16 +162,23 @@ class SolverCommon:
     def courant_number(self) -> float:
         """max over cells of dt sum_i |u_i| / h_i, u at the cell midpoint, h_i the cell's extent along
         axis i (OpenFOAM's cell Courant number); collective."""
-        msh = self.domain.mesh
         if not hasattr(self, "_u_cell"):
-            self._u_cell = fem.Function(compat.dg0_space(msh, "vector"))
+            self._u_cell = fem.Function(compat.dg0_space(self.domain.mesh, "vector"))
+        self._u_cell.interpolate(self.u)
+        inv_h, cell_dofs = self._cell_extents()
+        u = self._u_cell.x.array.reshape(-1, self.dim)[cell_dofs]
+        local = float(np.max(np.sum(np.abs(u) * inv_h, axis=1), initial=0.0)) * self.config.dt
+        return self.comm.allreduce(local, op=MPI.MAX)
+
+    def _cell_extents(self) -> tuple[np.ndarray, np.ndarray]:
+        """1 / h_i per local cell and axis (h_i its extent along axis i) and each cell's DG0 dof (cached;
+        the DG0 dof layout is the same for scalar and blocked spaces)."""
+        if not hasattr(self, "_inv_h"):
+            msh = self.domain.mesh
             xc = compat.cell_node_coordinates(msh)
             self._inv_h = 1.0 / (xc.max(axis=1) - xc.min(axis=1))
-            self._cell_dofs = np.asarray(self._u_cell.function_space.dofmap.list.array)[: len(xc)]
-        self._u_cell.interpolate(self.u)
-        u = self._u_cell.x.array.reshape(-1, self.dim)[self._cell_dofs]
-        local = float(np.max(np.sum(np.abs(u) * self._inv_h, axis=1), initial=0.0)) * self.config.dt
-        return self.comm.allreduce(local, op=MPI.MAX)
+            self._cell_dofs = np.asarray(compat.dg0_space(msh).dofmap.list.array)[: len(xc)]
+        return self._inv_h, self._cell_dofs
 
     @property
     def num_dofs(self) -> int:
